@@ -49,7 +49,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sizes", type=int, nargs="+", default=[64, 256])
     ap.add_argument("--x64", action="store_true", help="float64 (default float32, JAX's default)")
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes: checks that the script runs (seconds)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.batch, args.repeat, args.sizes = 2, 1, [16]
     if args.x64:
         jax.config.update("jax_enable_x64", True)
 

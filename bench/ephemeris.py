@@ -30,9 +30,9 @@ All in one process, warm (jit compiled, IERS tables loaded), best of
     (conservative) and with a forward finite-difference gradient (3 Astropy
     evaluations per point).
 
-Goals (issue 3): (b) ≥ 10,000×, max error ≤ 0.002°, value+gradient ≥ 2,000×.
+Goals: (b) ≥ 10,000×, max error ≤ 0.002°, value+gradient ≥ 2,000×.
 
-    .venv/bin/python bench/ephemeris.py [--n 100000] [--astropy-n 20000] [--repeat 5]
+    .venv/bin/python bench/ephemeris.py [--n 100000] [--astropy-n 20000] [--repeat 5] [--smoke]
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ jax.config.update("jax_enable_x64", True)   # float64 available; float32 chosen 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from physics.ephemeris import (  # noqa: E402
+from physics import (  # noqa: E402
     SunTermsGrid,
     sun_elevation_azimuth,
     sun_position_astropy,
@@ -100,13 +100,16 @@ def _errors(el, az, el_ref, az_ref):
     return d_el.max(), d_az.max(), int(day.sum())
 
 
-def main() -> None:
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--astropy-n", type=int, default=20_000)
     ap.add_argument("--astropy-locations", type=int, default=20)
     ap.add_argument("--repeat", type=int, default=5)
-    args = ap.parse_args()
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes: checks that the script runs (seconds)")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.n, args.astropy_n, args.astropy_locations, args.repeat = 2000, 100, 4, 1
     rng = np.random.default_rng(0)
     print(f"jax {jax.__version__} on {jax.devices()[0].platform}, {os.cpu_count()} CPUs")
 
@@ -137,8 +140,9 @@ def main() -> None:
     print(f"    ratio     {rate_fast_a / rate_astro_a:12,.0f} x")
 
     # ---- (b) 1000 locations x 720 minutes -----------------------------------
-    n_loc, n_t = 1000, 720
-    times = np.datetime64("2025-06-21T06:00:00", "ns") + np.arange(n_t) * np.timedelta64(60, "s")
+    n_loc, n_t = (20, 24) if args.smoke else (1000, 720)
+    step = np.timedelta64(1800 if args.smoke else 60, "s")
+    times = np.datetime64("2025-06-21T06:00:00", "ns") + np.arange(n_t) * step
     glat = np.degrees(np.arcsin(rng.uniform(-1.0, 1.0, (n_loc, 1))))
     glon = rng.uniform(-180.0, 180.0, (n_loc, 1))
     glat32, glon32 = glat.astype(np.float32), glon.astype(np.float32)

@@ -1,10 +1,10 @@
 """Benchmark: raw 2448x2048 16-bit polarization mosaics → 64x64 sequence frames.
 
-Prints frames/s of the whole `render.ingest.ingest` path (read PNG/TIFF from
+Prints frames/s of the whole `camera.ingest` path (read PNG/TIFF from
 disk, demosaic, saturation mask, image circle, Stokes-averaging downsample,
 write OpenEXR + sequence.json), for TIFF and PNG input, with the circle from
 a calibration file and estimated per frame, and as a ratio to a baseline run
-in the same process: only reading the same files from disk. Goal (issue 6):
+in the same process: only reading the same files from disk. Goal:
 ≥ 20 frames/s on 2 cores.
 
 The development machine's 2 cores are shared, so wall-clock figures move with
@@ -31,8 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from render.calibration import FisheyeCalibration, write_calibration  # noqa: E402
-from render.ingest import IngestOptions, ingest, read_image  # noqa: E402
+from camera import FisheyeCalibration, IngestOptions, ingest, read_image, write_calibration  # noqa: E402
 
 H, W = 2048, 2448  # Sony IMX250MZR full resolution
 CX, CY, R = 1224.5, 1023.5, 826.0  # FE185C057HA-1 circle on it (approximate)
@@ -90,7 +89,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=24)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--smoke", action="store_true", help="one TIFF frame: checks that the script runs (seconds)")
     args = ap.parse_args()
+    if args.smoke:
+        args.frames = 1
     tmp = Path(tempfile.mkdtemp(prefix="bench_ingest_"))
     try:
         cal = tmp / "cal.toml"
@@ -114,7 +116,7 @@ def main() -> None:
                   f"2-core capacity {cap:6.1f} frames/s{ratio}")
             rows.append((label, cap))
 
-        for fmt in ("tiff", "png"):
+        for fmt in ("tiff",) if args.smoke else ("tiff", "png"):
             src = tmp / fmt
             write_frames(src, args.frames, fmt)
             rw, rc = time_read(src)
@@ -124,8 +126,9 @@ def main() -> None:
                  rc, gil)
             show(f"{fmt} ingest, circle estimated", *time_ingest(src, tmp / f"{fmt}_out", args.workers, None),
                  rc, gil)
-        show("tiff ingest, bilinear demosaic", *time_ingest(tmp / "tiff", tmp / "bil_out", args.workers, cal,
-                                                            demosaic="bilinear"))
+        if not args.smoke:
+            show("tiff ingest, bilinear demosaic", *time_ingest(tmp / "tiff", tmp / "bil_out", args.workers, cal,
+                                                                demosaic="bilinear"))
         goal = 20.0
         for label, cap in rows:
             if "ingest" in label:

@@ -13,7 +13,7 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
 Wall-clock medians over ``--repeat`` runs after a warm-up (compile) run;
 CPU time is printed beside it (on a loaded machine wall > CPU / cores).
 
-Usage: ``python bench/inversion.py [--x64] [--repeat 5] [--sequences 32]``
+Usage: ``python bench/inversion.py [--x64] [--repeat 5] [--sequences 32] [--smoke]``
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def _daylight(lat, lon, day, n=64):
 def bench_frame_fit(repeat, frames=64, size=64):
     import jax.numpy as jnp
 
-    from inversion._noise import add_shot_noise
+    from physics import add_shot_noise
     from inversion.frame_fit import fit_frames
     from physics.fisheye import FisheyeCamera
     from physics.single_scattering import single_scattering_stokes
@@ -86,7 +86,9 @@ def bench_frame_fit(repeat, frames=64, size=64):
 def bench_solver(repeat, n_seq):
     import jax.numpy as jnp
 
-    from inversion import geolocate as G
+    from inversion import geolocate
+    from inversion.solver_input import DEFAULT_GRID_STEP_DEG, _grid
+    from inversion.solver_steps import _grid_costs
     from physics.ephemeris import sun_time_terms
 
     rng = np.random.default_rng(1)
@@ -98,20 +100,20 @@ def bench_solver(repeat, n_seq):
         t, e = _daylight(lat, lon, day)
         cases.append((t, e + rng.normal(0, 1.0, e.size), lat, lon))
     with jax.enable_x64(True):
-        glat, glon, _, _ = G._grid(G.DEFAULT_GRID_STEP_DEG, None)
+        glat, glon, _, _ = _grid(DEFAULT_GRID_STEP_DEG, None)
         terms = jax.tree.map(jnp.asarray, sun_time_terms(cases[0][0]))
         el = jnp.asarray(cases[0][1])
-        grid = jax.jit(lambda: G._grid_costs(terms, el, jnp.ones(64), jnp.ones(64, bool), jnp.asarray(glat),
-                                             jnp.asarray(glon), 2.3849, "cauchy"))
+        grid = jax.jit(lambda: _grid_costs(terms, el, jnp.ones(64), jnp.ones(64, bool), jnp.asarray(glat),
+                                          jnp.asarray(glon), 2.3849, "cauchy"))
         base_wall, _ = _timed(lambda: grid().block_until_ready(), repeat)
-        G.geolocate(cases[0][0], cases[0][1], 1.0)     # compile
+        geolocate(cases[0][0], cases[0][1], 1.0)     # compile
         walls, cpus, errs = [], [], []
         for t, e, lat, lon in cases:
-            w, c = _timed(lambda: G.geolocate(t, e, 1.0), max(1, repeat // 2))
+            w, c = _timed(lambda: geolocate(t, e, 1.0), max(1, repeat // 2))
             walls.append(w)
             cpus.append(c)
         for t, e, lat, lon in cases:
-            r = G.geolocate(t, e, 1.0)
+            r = geolocate(t, e, 1.0)
             from physics.geodesy import geodesic_distance_km
 
             errs.append(float(geodesic_distance_km(lat, lon, r.lat_deg, r.lon_deg)))
@@ -128,7 +130,10 @@ def main(argv=None):
     ap.add_argument("--x64", action="store_true", help="float64 frame fit (the solver always runs in float64)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sequences", type=int, default=32)
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes: checks that the script runs (seconds)")
     a = ap.parse_args(argv)
+    if a.smoke:
+        a.repeat, a.sequences = 1, 2
     jax.config.update("jax_enable_x64", bool(a.x64))
     try:
         load = os.getloadavg()[0]
@@ -136,7 +141,7 @@ def main(argv=None):
         load = float("nan")
     print(f"polargeo bench/inversion: jax {jax.__version__}, {os.cpu_count()} CPUs, load {load:.1f}, "
           f"frame fit in {'float64' if a.x64 else 'float32'}")
-    bench_frame_fit(a.repeat)
+    bench_frame_fit(a.repeat, **({"frames": 4, "size": 16} if a.smoke else {}))
     bench_solver(a.repeat, a.sequences)
 
 

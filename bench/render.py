@@ -9,7 +9,7 @@ once per scene configuration); the figure is the median of --reps renders.
 
 With --accuracy it also prints, per water type, the DoLP mean and the AoP RMS
 of multiple-scattering renders against the single-scattering model of
-physics/ (the "Must show" numbers of issue 4).
+physics/.
 
 Usage: python bench/render.py [--reps 5] [--accuracy] [--water clear]
 """
@@ -43,8 +43,8 @@ def time_frame(req: RenderRequest, reps: int) -> tuple[float, float]:
     return statistics.median(wall), statistics.median(cpu)
 
 
-def timings(reps: int, water: str) -> None:
-    base = RenderRequest(45.0, 30.0, water=water, size=64, spp=64, max_depth=2, sky="none")
+def timings(reps: int, water: str, sizes=(64, 128), spps=(16, 64), goal_size: int = 64) -> None:
+    base = RenderRequest(45.0, 30.0, water=water, size=goal_size, spp=64, max_depth=2, sky="none")
     t_base, c_base = time_frame(base, reps)
     print(f"baseline: single scattering 64x64, 64 spp, water={water}: {t_base:.3f} s/frame "
           f"({c_base:.3f} CPU-s)")
@@ -53,13 +53,13 @@ def timings(reps: int, water: str) -> None:
     modes = [("single (depth 2, no sky)", dict(max_depth=2, sky="none")),
              ("multiple + sky (raw)", dict(max_depth=64, sky="rayleigh", ms_filter_px=0.0)),
              ("multiple + sky (filtered)", dict(max_depth=64, sky="rayleigh", ms_filter_px=None))]
-    for size in (64, 128):
-        for spp in (16, 64):
+    for size in sizes:
+        for spp in spps:
             for label, kw in modes:
                 req = RenderRequest(45.0, 30.0, water=water, size=size, spp=spp, **kw)
                 t, c = time_frame(req, reps)
                 print(f"{size:>4}x{size:<3} {spp:>4} {label:<28} {t:8.3f} {c:7.3f} {c / c_base:16.2f}")
-    goal, goal_cpu = time_frame(RenderRequest(45.0, 30.0, water=water, size=64, spp=64, max_depth=64,
+    goal, goal_cpu = time_frame(RenderRequest(45.0, 30.0, water=water, size=goal_size, spp=64, max_depth=64,
                                               sky="rayleigh", ms_filter_px=0.0), reps)
     print(f"goal check: multiple scattering + sky, 64x64/64 spp: {goal:.3f} s/frame, {goal_cpu:.3f} CPU-s "
           f"(goal <= 0.2 s on 2 cores)")
@@ -73,7 +73,7 @@ def accuracy() -> None:
     from physics.fisheye import FisheyeCamera
     from physics.single_scattering import single_scattering_stokes
     from physics.stokes import aop_deg, dolp
-    from scenes._load import load_water
+    from scenes import load_water
 
     cam = FisheyeCamera.square(64)
     print("multiple scattering vs the single-scattering model (64x64, depth 1 m, azimuth 30°)")
@@ -106,11 +106,14 @@ def main() -> None:
     ap.add_argument("--water", default="clear")
     ap.add_argument("--accuracy", action="store_true", help="also print the multiple-scattering numbers")
     ap.add_argument("--no-timings", action="store_true")
+    ap.add_argument("--smoke", action="store_true", help="tiny sizes: checks that the script runs (seconds)")
     args = ap.parse_args()
     from render.mitsuba_setup import setup_mitsuba
 
     print(f"Mitsuba variant: {setup_mitsuba()}, {os.cpu_count()} CPUs")
-    if not args.no_timings:
+    if args.smoke:
+        timings(1, args.water, sizes=(16,), spps=(4,), goal_size=16)
+    elif not args.no_timings:
         timings(args.reps, args.water)
     if args.accuracy:
         accuracy()

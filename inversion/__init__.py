@@ -4,10 +4,11 @@ Imports only :mod:`physics` (never torch, never render): estimators hand it
 arrays, it hands back elevations and positions.
 """
 
+from inversion.branch import fold_elevation, on_branch
 from inversion.frame_fit import FrameFit, fit_frames
 from inversion.geolocate import Ellipse, Geolocation, Mode, bias_shape_cot, crlb_latlon, geolocate, geolocate_batch
 from inversion.mismatch import Curve, MismatchCorrection, fit_mismatch_correction, identity_correction
 
 __all__ = ["FrameFit", "fit_frames", "Ellipse", "Geolocation", "Mode", "bias_shape_cot", "crlb_latlon",
            "geolocate", "geolocate_batch", "Curve", "MismatchCorrection", "fit_mismatch_correction",
-           "identity_correction"]
+           "identity_correction", "fold_elevation", "on_branch"]

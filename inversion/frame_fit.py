@@ -11,7 +11,7 @@ robust least squares on the π-periodic AoP:
 
 so ‖rₚ‖ ≈ wₚ·|Δθₚ| [rad] for small errors, with wₚ the observed DoLP
 (normalised by its median): the AoP shot noise is σ_θ ∝ 1/DoLP
-(:mod:`inversion._noise`), so this weighting whitens it. The fit uses the
+(:mod:`physics.noise`), so this weighting whitens it. The fit uses the
 pure-water model (molecular scattering, water index only). The model's AoP
 does not depend on attenuation (σ_t, albedo, depth), but it does depend on
 particle content at low sun, because the refracted sun is Fresnel-polarized
@@ -27,8 +27,8 @@ Steps, one function each:
    parameters are additive, so binning a smooth pattern loses almost no
    information and cuts the cost by the binning factor squared).
 2. :func:`_observed` — observed AoP unit vectors, DoLP weights.
-3. The cost on a grid of (elevation, heading) (:func:`_grid_models`:
-   model images computed once per camera, shared by all frames); the best
+3. The cost on a grid of (elevation, heading) (:func:`_grid_starts`:
+   model images computed once per call, shared by all frames); the best
    node and the best node at least 90° of heading away from it become
    the two starts (multi-start over heading, so the fit cannot settle on a
    wrong branch of the pattern's near-symmetry).
@@ -56,7 +56,7 @@ corrects the bias.
 References
 ----------
 .. [1] S. Aghajanzadeh et al., "Global Underwater Geolocation from
-   Time-Lapse Polarization Imagery", §2 (/work/shared/reference).
+   Time-Lapse Polarization Imagery", §2.
 .. [2] G. Horváth, D. Varjú, "Polarized Light in Animal Vision", Springer
    (2004), ch. 14 (underwater polarization through Snell's window).
 .. [3] J. S. Tyo et al., Applied Optics 45(22), 5453 (2006) (AoP noise ∝ 1/DoLP).
@@ -77,7 +77,7 @@ import numpy as np
 import optimistix as optx
 
 from inversion._robust import check_loss, robust_factor
-from physics._validate import require_positive, require_range
+from physics.validate import require_positive, require_range
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes
 from physics.snell import N_WATER
@@ -134,7 +134,10 @@ class FrameFit:
         The frame carries no usable polarization signal (night, overcast,
         occluded): see ``reasons``.
     reasons : tuple of str [N]
-        Why a frame is flagged ("" when it is not).
+        Why a frame is rejected ("" when it is not).
+    flags : tuple of str [N]
+        Why a kept frame counts less ("" when it does not): a solve that did
+        not converge keeps its estimate with its sigma inflated 3x.
     """
 
     elevation_deg: np.ndarray
@@ -150,6 +153,7 @@ class FrameFit:
     converged: np.ndarray
     no_signal: np.ndarray
     reasons: tuple[str, ...]
+    flags: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         return int(self.elevation_deg.size)
@@ -166,7 +170,8 @@ class FrameFit:
                  "rms_aop_deg": f(self.rms_aop_deg[i]), "agreement": f(self.agreement[i]),
                  "n_pixels": int(self.n_pixels[i]), "median_dolp": f(self.median_dolp[i]),
                  "converged": bool(self.converged[i]), "no_signal": bool(self.no_signal[i]),
-                 "reason": self.reasons[i]} for i in range(len(self))]
+                 "reason": self.reasons[i],
+                 "flag": self.flags[i] if self.flags else ""} for i in range(len(self))]
 
 
 # ---------------------------------------------------------------------------
@@ -297,16 +302,94 @@ def central_difference_jvp(fn, eps64: Real = 1e-5, eps32: Real = 3e-3):
     return wrapped
 
 
-@functools.lru_cache(maxsize=8)
-def _kernel(camera: FisheyeCamera, loss: str, max_steps: Integral):
-    """The jitted, frame-vmapped fit for one binned camera (cached per camera and loss)."""
+@dataclasses.dataclass(frozen=True)
+class SunModel:
+    """The forward model of :func:`fit_frames`: pure-water single scattering of the sun.
+
+    A model is a hashable object with ``unit(e, h, camera, margs)`` returning
+    the model's AoP unit vectors [..., H, W, 2] and DoLP [..., H, W] at solar
+    elevation e [°] and sun heading h [°]; ``margs`` are its traced
+    parameters (here the water's refractive index), so one compiled kernel
+    serves every value of them.
+    """
+
+    def unit(self, e, h, camera, margs):
+        return _model_unit(e, h, camera, margs)
+
+
+def _grid_nodes():
     ge, gh = np.meshgrid(np.array(_GRID_ELEVATIONS), np.arange(_GRID_HEADINGS) * (360.0 / _GRID_HEADINGS),
                          indexing="ij")
-    ge, gh = jnp.asarray(ge.ravel()), jnp.asarray(gh.ravel())
+    return jnp.asarray(ge.ravel()), jnp.asarray(gh.ravel())
 
+
+def _grid_starts(u_grid, u_obs, w, scale, loss):
+    """Step 3: the best grid node and the best one ≥ 90° of heading away, as LM starts [2, 2]."""
+    ge, gh = _grid_nodes()
+    r = _pixel_residuals(u_grid, u_obs[None], w[None], scale, loss)
+    gcost = 0.5 * jnp.sum(r * r, axis=(1, 2, 3))
+    i0 = jnp.argmin(gcost)
+    dh = jnp.abs(jnp.mod(gh - gh[i0] + 180.0, 360.0) - 180.0)
+    i1 = jnp.argmin(jnp.where(dh >= 90.0, gcost, jnp.inf))
+    starts = jnp.stack([jnp.stack([_logit_elevation(ge[i]), gh[i]]) for i in (i0, i1)])
+    return starts.astype(u_obs.dtype)
+
+
+def _levenberg_marquardt(residuals, y, args, max_steps):
+    """Step 4: one optimistix LM solve (``throw=False``); the solution and whether it succeeded."""
+    tol = 1e-8 if y.dtype == jnp.float64 else 1e-5
+    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    sol = optx.least_squares(residuals, solver, y, args=args, max_steps=max_steps, throw=False)
+    return sol.value, sol.result == optx.RESULTS.successful
+
+
+def _rescaled_loss(u_m, u_obs, w, use, scale):
+    """Loss scale 2.385·(1.4826·MAD) of the residuals seen, within [1°, scale].
+
+    95 % Cauchy efficiency at 2.385σ (Huber 1981 §7.7): a tight scale
+    rejects occluders, a loose one keeps noisy frames fair.
+    """
+    r_pix = jnp.linalg.norm(0.5 * (u_m - u_obs) * w[..., None], axis=-1)
+    sigma_pix = 1.4826 * jnp.nanmedian(jnp.where(use, r_pix, jnp.nan))
+    return jnp.clip(2.385 * sigma_pix, math.radians(MIN_AOP_SCALE_DEG), scale)
+
+
+def _frame_uncertainty(residuals, y, args, n_use):
+    """Step 5a: covariance of (elevation, heading) [°²] from s²(JᵀJ)⁻¹ in (u, h), mapped to e."""
+    jac = jax.jacfwd(residuals)(y, args)                       # [2P, 2]
+    res = residuals(y, args)
+    s2 = jnp.sum(res * res) / jnp.maximum(2.0 * n_use - 2.0, 1.0)
+    cov_y = s2 * jnp.linalg.pinv(jac.T @ jac)
+    e = _elevation_of(y[0])
+    d = jnp.stack([e * (90.0 - e) / 90.0, 1.0])
+    return cov_y * d[:, None] * d[None, :]
+
+
+def _frame_quality(u_m, p_m, u_obs, w, p_obs, use):
+    """Step 5b: weighted RMS AoP residual [°], agreement Σw cos 2Δθ/Σw, DoLP contrast."""
+    dtheta = 0.5 * jnp.arctan2(u_obs[..., 0] * u_m[..., 1] - u_obs[..., 1] * u_m[..., 0],
+                               jnp.sum(u_obs * u_m, axis=-1))
+    sw = jnp.maximum(jnp.sum(w), 1e-30)
+    rms = jnp.degrees(jnp.sqrt(jnp.sum(w * dtheta**2) / sw))
+    agreement = jnp.sum(w * jnp.cos(2.0 * dtheta)) / sw
+    usef = use.astype(p_m.dtype)
+    contrast = jnp.sum(usef * p_obs * p_m) / jnp.maximum(jnp.sum(usef * p_m * p_m), 1e-30)
+    return rms, agreement, contrast
+
+
+@functools.lru_cache(maxsize=16)
+def _kernel(camera: FisheyeCamera, loss: str, max_steps: Integral, model=SunModel(), warm: bool = False,
+            refine: bool = True):
+    """The jitted, frame-vmapped fit for one binned camera, loss and forward model (cached).
+
+    ``run(stokes_b, usable_b, scale, margs, y0)``: with ``warm`` the LM starts
+    from ``y0`` [N, 2] (logit elevation, heading) of a previous fit, else
+    from the grid search (``y0`` ignored); ``refine`` adds the solve with the
+    re-estimated loss scale (intermediate passes of an alternation skip it).
+    """
     def plain_residuals(y, args):
-        u_obs, w, scale, n_water = args
-        u_m, _ = _model_unit(_elevation_of(y[0]), y[1], camera, n_water)
+        u_obs, w, scale, margs = args
+        u_m, _ = model.unit(_elevation_of(y[0]), y[1], camera, margs)
         return _pixel_residuals(u_m, u_obs, w, scale, loss).reshape(-1)
 
     residuals = central_difference_jvp(plain_residuals)
@@ -315,73 +398,39 @@ def _kernel(camera: FisheyeCamera, loss: str, max_steps: Integral):
         r = residuals(y, args)
         return 0.5 * jnp.sum(r * r)
 
-    def one_frame(stokes_b, usable_b, u_grid, scale, n_water):
+    def one_frame(stokes_b, usable_b, u_grid, scale, margs, y0):
         u_obs, w, p_obs, use, p_med = _observed(stokes_b, usable_b)
-        args = (u_obs, w, scale, n_water)
-        # Step 3: grid cost from the shared model images, two starts.
-        r = _pixel_residuals(u_grid, u_obs[None], w[None], scale, loss)
-        gcost = 0.5 * jnp.sum(r * r, axis=(1, 2, 3))
-        i0 = jnp.argmin(gcost)
-        dh = jnp.abs(jnp.mod(gh - gh[i0] + 180.0, 360.0) - 180.0)
-        i1 = jnp.argmin(jnp.where(dh >= 90.0, gcost, jnp.inf))
-        starts = jnp.stack([jnp.stack([_logit_elevation(ge[i]), gh[i]]) for i in (i0, i1)])
-        starts = starts.astype(u_obs.dtype)
-        # Step 4: Levenberg–Marquardt from both.
-        tol = 1e-8 if u_obs.dtype == jnp.float64 else 1e-5
-        solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
-
-        def lm(y, a):
-            sol = optx.least_squares(residuals, solver, y, args=a, max_steps=max_steps, throw=False)
-            return sol.value, sol.result == optx.RESULTS.successful
-
-        ys, _ = jax.vmap(lm, in_axes=(0, None))(starts, args)
-        costs = jax.vmap(lambda y: cost(y, args))(ys)
-        y = ys[jnp.argmin(costs)]
-        # Re-scale the loss to the residuals actually seen (1.4826·MAD, 95 %
-        # Cauchy efficiency at 2.385σ; Huber 1981 §7.7) and refine once more:
-        # a tight scale rejects occluders, a loose one keeps noisy frames fair.
-        u_m, _ = _model_unit(_elevation_of(y[0]), y[1], camera, n_water)
-        r_pix = jnp.linalg.norm(0.5 * (u_m - u_obs) * w[..., None], axis=-1)
-        sigma_pix = 1.4826 * jnp.nanmedian(jnp.where(use, r_pix, jnp.nan))
-        scale = jnp.clip(2.385 * sigma_pix, math.radians(MIN_AOP_SCALE_DEG), scale)
-        args = (u_obs, w, scale, n_water)
-        y, ok = lm(y, args)
-        # Step 5: uncertainty, quality, contrast.
-        jac = jax.jacfwd(residuals)(y, args)                       # [2P, 2]
-        res = residuals(y, args)
+        args = (u_obs, w, scale, margs)
+        if warm:
+            y, ok0 = _levenberg_marquardt(residuals, y0.astype(u_obs.dtype), args, max_steps)
+        else:
+            starts = _grid_starts(u_grid, u_obs, w, scale, loss)
+            ys, _ = jax.vmap(lambda y_: _levenberg_marquardt(residuals, y_, args, max_steps))(starts)
+            y = ys[jnp.argmin(jax.vmap(lambda y_: cost(y_, args))(ys))]
+        ok = ok0 if warm else jnp.array(True)
+        if refine:
+            u_m, _ = model.unit(_elevation_of(y[0]), y[1], camera, margs)
+            args = (u_obs, w, _rescaled_loss(u_m, u_obs, w, use, scale), margs)
+            y, ok = _levenberg_marquardt(residuals, y, args, max_steps)
         n_use = jnp.sum(use)
-        s2 = jnp.sum(res * res) / jnp.maximum(2.0 * n_use - 2.0, 1.0)
-        cov_y = s2 * jnp.linalg.pinv(jac.T @ jac)
+        if not refine:   # an intermediate pass: estimates only
+            return dict(y=y, scale=args[2], ok=ok, n_pixels=n_use, median_dolp=p_med)
+        cov = _frame_uncertainty(residuals, y, args, n_use)
         e = _elevation_of(y[0])
-        de_du = e * (90.0 - e) / 90.0
-        d = jnp.stack([de_du, 1.0])
-        cov = cov_y * d[:, None] * d[None, :]
-        u_m, p_m = _model_unit(e, y[1], camera, n_water)
-        dtheta = 0.5 * jnp.arctan2(u_obs[..., 0] * u_m[..., 1] - u_obs[..., 1] * u_m[..., 0],
-                                   jnp.sum(u_obs * u_m, axis=-1))
-        sw = jnp.maximum(jnp.sum(w), 1e-30)
-        rms = jnp.degrees(jnp.sqrt(jnp.sum(w * dtheta**2) / sw))
-        agreement = jnp.sum(w * jnp.cos(2.0 * dtheta)) / sw
-        usef = use.astype(p_m.dtype)
-        contrast = jnp.sum(usef * p_obs * p_m) / jnp.maximum(jnp.sum(usef * p_m * p_m), 1e-30)
+        u_m, p_m = model.unit(e, y[1], camera, margs)
+        rms, agreement, contrast = _frame_quality(u_m, p_m, u_obs, w, p_obs, use)
         return dict(elevation=e, heading=jnp.mod(y[1], 360.0), cov=cov, ok=ok, rms=rms,
-                    agreement=agreement, contrast=contrast, n_pixels=n_use, median_dolp=p_med)
+                    agreement=agreement, contrast=contrast, n_pixels=n_use, median_dolp=p_med,
+                    cost=cost(y, args), y=y, scale=args[2])
 
     @jax.jit
-    def run(stokes_b, usable_b, u_grid, scale, n_water):
-        return jax.vmap(one_frame, in_axes=(0, 0, None, None, None))(stokes_b, usable_b, u_grid, scale, n_water)
+    def run(stokes_b, usable_b, scale, margs, y0):
+        ge, gh = _grid_nodes()
+        u_grid = None if warm else model.unit(ge, gh, camera, margs)[0]
+        return jax.vmap(one_frame, in_axes=(0, 0, None, None, None, 0))(stokes_b, usable_b, u_grid, scale,
+                                                                      margs, y0)
 
     return run
-
-
-@functools.lru_cache(maxsize=8)
-def _grid_models(camera: FisheyeCamera, n_water: Real, x64: bool):
-    """Model AoP unit vectors [G, h, w, 2] on the (elevation, heading) search grid, once per camera."""
-    ge, gh = np.meshgrid(np.array(_GRID_ELEVATIONS), np.arange(_GRID_HEADINGS) * (360.0 / _GRID_HEADINGS),
-                         indexing="ij")
-    u, _ = jax.jit(_model_unit, static_argnums=2)(jnp.asarray(ge.ravel()), jnp.asarray(gh.ravel()), camera,
-                                                  n_water)
-    return u
 
 
 # ---------------------------------------------------------------------------
@@ -396,7 +445,7 @@ def fit_frames(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_W
     Parameters
     ----------
     stokes : array [N, H, W, C] or [H, W, C]
-        Stokes frames (S0, S1, S2[, S3]) in the image frame of DESIGN.md.
+        Stokes frames (S0, S1, S2[, S3]) in the image frame of docs/design.md.
     camera : FisheyeCamera
         The camera that took them (size must match the frames).
     masks : bool array [N, H, W] or [H, W], optional
@@ -427,6 +476,17 @@ def fit_frames(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_W
     loss = check_loss(loss)
     require_positive("aop_scale_deg", aop_scale_deg)
     require_range("n_water", n_water, 1.0, None)
+    sb, ub, cam_b, n = prepare_frames(stokes, camera, masks, fit_size)
+    out = run_kernel(sb, ub, cam_b, n, loss=loss, max_steps=max_steps, model=SunModel(),
+                     margs=float(n_water), aop_scale_deg=aop_scale_deg)
+    return frame_fit_result(out, cam_b)
+
+
+def prepare_frames(stokes, camera: FisheyeCamera, masks=None, fit_size: Integral | None = DEFAULT_FIT_SIZE):
+    """Check, mask and bin Stokes frames for a kernel: (stokes_b, usable_b, binned camera, N).
+
+    The outputs are padded to a multiple of the kernel's chunk of frames.
+    """
     S = np.asarray(stokes, dtype=np.float64)
     if S.ndim == 3:
         S = S[None]
@@ -446,13 +506,36 @@ def fit_frames(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_W
     if pad:
         sb = np.concatenate([sb, np.repeat(sb[-1:], pad, axis=0)])
         ub = np.concatenate([ub, np.repeat(ub[-1:], pad, axis=0)])
-    run = _kernel(cam_b, loss, int(max_steps))
+    return sb, ub, cam_b, n
+
+
+def run_kernel(sb, ub, cam_b, n, *, loss="cauchy", max_steps=60, model=SunModel(), margs=N_WATER,
+               aop_scale_deg=DEFAULT_AOP_SCALE_DEG, y0=None, refine=True) -> dict:
+    """Run the frame kernel of ``model`` over prepared frames in chunks; per-frame NumPy outputs [N].
+
+    ``y0`` [N, 2] (logit elevation, heading) warm-starts a single LM per
+    frame instead of the grid search; ``refine=False`` skips the re-scaled
+    solve and returns only ``y``, ``scale``, ``ok``, ``n_pixels``, ``median_dolp``.
+    """
+    warm = y0 is not None
+    run = _kernel(cam_b, loss, int(max_steps), model, warm, bool(refine))
     dtype = jnp.result_type(float)
     scale = math.radians(float(aop_scale_deg))
-    u_grid = _grid_models(cam_b, float(n_water), bool(jax.config.jax_enable_x64))
-    parts = [run(jnp.asarray(sb[i: i + _CHUNK], dtype), jnp.asarray(ub[i: i + _CHUNK]), u_grid, scale,
-                 float(n_water)) for i in range(0, sb.shape[0], _CHUNK)]
-    out = {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
+    y = np.zeros((sb.shape[0], 2)) if y0 is None else np.concatenate(
+        [np.asarray(y0, float), np.zeros((sb.shape[0] - len(y0), 2))])
+    if warm and len(y0) < sb.shape[0]:
+        y[len(y0):] = y[len(y0) - 1]
+    parts = [run(jnp.asarray(sb[i: i + _CHUNK], dtype), jnp.asarray(ub[i: i + _CHUNK]), scale, margs,
+                 jnp.asarray(y[i: i + _CHUNK], dtype)) for i in range(0, sb.shape[0], _CHUNK)]
+    return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
+
+
+#: Sigma inflation of a frame whose Levenberg–Marquardt solve did not report success.
+UNCONVERGED_SIGMA_FACTOR = 3.0
+
+
+def frame_fit_result(out: dict, cam_b: FisheyeCamera) -> "FrameFit":
+    """The :class:`FrameFit` of a kernel's outputs (quality flags, NaN for rejected frames)."""
     return _frame_fit(out, int(np.asarray(pixel_polar(cam_b)[2]).sum()))
 
 
@@ -470,14 +553,21 @@ def _frame_fit(o: dict, circle_pixels: Integral) -> FrameFit:
         else:
             reasons.append("")
     bad = np.array([bool(r) for r in reasons])
-    cov = np.where(bad[:, None, None], np.nan, o["cov"])
+    # A frame whose last LM solve hit its step limit or stalled keeps its
+    # estimate but counts less: its covariance is inflated (sigma x 3).
+    ok = o["ok"].astype(bool)
+    flags = tuple("" if (ok[i] or bad[i]) else
+                  f"not converged: sigma x {UNCONVERGED_SIGMA_FACTOR:g}" for i in range(n_pix.size))
+    inflate = np.where(ok, 1.0, UNCONVERGED_SIGMA_FACTOR ** 2)[:, None, None]
+    cov = np.where(bad[:, None, None], np.nan, o["cov"] * inflate)
     nan_if_bad = lambda x: np.where(bad, np.nan, x)  # noqa: E731
     return FrameFit(
         elevation_deg=nan_if_bad(o["elevation"]), heading_deg=nan_if_bad(o["heading"]),
         sigma_elevation_deg=np.sqrt(cov[:, 0, 0]), sigma_heading_deg=np.sqrt(cov[:, 1, 1]),
         cov_deg2=cov, contrast=nan_if_bad(o["contrast"]), rms_aop_deg=o["rms"], agreement=o["agreement"],
-        n_pixels=n_pix, median_dolp=o["median_dolp"], converged=o["ok"].astype(bool), no_signal=bad,
-        reasons=tuple(reasons))
+        n_pixels=n_pix, median_dolp=o["median_dolp"], converged=ok, no_signal=bad,
+        reasons=tuple(reasons), flags=flags)
 
 
-__all__ = ["FrameFit", "bin_frames", "fit_frames", "usable_pixels"]
+__all__ = ["FrameFit", "SunModel", "bin_frames", "fit_frames", "frame_fit_result", "prepare_frames",
+           "run_kernel", "usable_pixels"]

@@ -1,9 +1,8 @@
 """Correction of the analytic model's elevation bias (model mismatch).
 
 The single-scattering model fitted to frames with multiple scattering
-returns elevations biased low, by several degrees at low sun (DESIGN.md:
-about −6.5° at 15°, −2.8° at 45°, −0.7° at 75° for a turbid Rayleigh
-water), and a 1° bias moves the position by up to ~150 km. This module
+returns elevations biased low, by degrees at a low sun (docs/design.md),
+and a 1° bias moves the position by up to ~150 km. This module
 absorbs it with a correction curve learned from renders of the *training*
 waters (never the test site's):
 
@@ -31,23 +30,18 @@ told its water.
 
 Alternative considered: a bias term absorbed by the solver
 (:func:`inversion.geolocate.geolocate` with ``bias_model='cot'``), e_obs =
-e(φ, λ, t) + β·cot(e). Linearised Cramér–Rao bounds on 64-sample daylight
-curves show β·cot(e) is nearly orthogonal to (φ, λ) — the lat/lon bound
-grows by 1.0–1.3x — while a constant offset can inflate the latitude bound
-4.6x (Florida Keys, December). It needs no renders but absorbs only the
-part of the bias with that shape; the fitted curve absorbs any monotone
-shape but only for waters like the training ones. Both are selectable;
-evaluation should report with and without. Measured on Mitsuba renders
-(64x64, 256 spp, multiple scattering + Rayleigh sky, clear/coastal/turbid
-waters) the bias peaks at 25–35° (−4° clear, −11° coastal and turbid) and
-shrinks toward the horizon, where the fitted elevation stops following the
-true one: the cot shape is wrong there and ``bias_model='cot'`` made the
-clear-water site worse (189 → 4806 km), so the fitted curve is the default
-remedy.
+e(φ, λ, t) + β·cot(e). On a day-long curve β·cot(e) is nearly orthogonal
+to (φ, λ) in the linearised Cramér–Rao sense, while a constant offset is
+not. It needs no renders but absorbs only the part of the bias with that
+shape, and near the horizon, where the fitted elevation stops following the
+true one, the shape is wrong; the fitted curve absorbs any monotone shape
+but only for waters like the training ones. Both are selectable and the
+evaluation reports with and without (docs/evaluation.md has the figures).
 
-Files are JSON (``format: polargeo.mismatch/1``) with their provenance
-(which waters, renderer, spp, pair counts, the RMS before and after), written
-atomically.
+A correction serialises to a dict (:meth:`MismatchCorrection.to_dict`,
+``format: polargeo.mismatch/1``) with its provenance (waters, renderer,
+pair counts); the file itself is written and read by the application layer
+(:mod:`polargeo.correction_io`): this package does no file I/O.
 
 References
 ----------
@@ -63,17 +57,13 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import json
 import math
-import os
-import tempfile
 from numbers import Integral
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from physics._validate import require_range
+from physics.validate import require_range
 
 FORMAT = "polargeo.mismatch/1"
 
@@ -256,37 +246,6 @@ class MismatchCorrection:
             raise ValueError(f"not a mismatch correction (format {d.get('format')!r}, expected {FORMAT!r})")
         return cls(Curve.from_dict(d["pooled"]), {k: Curve.from_dict(v) for k, v in d.get("per_water", {}).items()},
                    dict(d.get("provenance", {})))
-
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write JSON atomically (temporary file in the same folder, then rename)."""
-        path = Path(path)
-        text = json.dumps(self.to_dict(), indent=1) + "\n"
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".json", dir=path.parent if str(path.parent) else ".")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            umask = os.umask(0)  # mkstemp makes 0600 files; use what open() would give
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "MismatchCorrection":
-        path = Path(path)
-        if not path.is_file():
-            raise OSError(f"{path}: correction file not found")
-        try:
-            d = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
-        try:
-            return cls.from_dict(d)
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: malformed correction file (missing {exc})") from None
 
 
 def _fit_curve(e_true, e_fit, weights, degree: int) -> Curve:

@@ -1,6 +1,6 @@
 """The upward-looking equidistant fisheye: pixels ↔ in-water directions.
 
-Conventions (DESIGN.md): image arrays are ``[row, col]``, row 0 at the top;
+Conventions (docs/design.md): image arrays are ``[row, col]``, row 0 at the top;
 image x = +col, image y = −row. An equidistant lens maps in-water zenith
 angle θ to image radius ``r = f·θ`` with ``f = radius_px / (fov/2)``. With the
 camera heading ``h`` (azimuth of the world direction shown as image-up), a
@@ -19,7 +19,7 @@ from typing import Any
 
 import jax.numpy as jnp
 
-from physics._validate import require_range
+from physics.validate import require_range
 
 
 @dataclasses.dataclass(frozen=True)

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from jax.typing import ArrayLike
 from jaxtyping import Array, Float
 
-from physics._validate import require_broadcastable, require_positive, require_range
+from physics.validate import require_broadcastable, require_positive, require_range
 from physics.snell import N_WATER
 
 

@@ -13,10 +13,13 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from physics._validate import is_traced, require_finite, require_range
+from physics.validate import is_traced, require_finite, require_range
 
 __all__ = [
     "MEAN_EARTH_RADIUS_KM",
+    "WGS84_A_KM",
+    "WGS84_E2",
+    "WGS84_F",
     "ellipse_km",
     "geodesic_direct",
     "geodesic_distance_km",
@@ -29,7 +32,8 @@ __all__ = [
 #: WGS84 semi-major axis [km] and flattening (NIMA TR8350.2).
 WGS84_A_KM = 6378.137
 WGS84_F = 1.0 / 298.257223563
-_E2 = WGS84_F * (2.0 - WGS84_F)
+#: First eccentricity squared of WGS84.
+WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 #: IUGG mean Earth radius R1 = (2a + b)/3 [km] (Moritz 1980, Geodetic Reference System).
 MEAN_EARTH_RADIUS_KM = 6371.0088
 
@@ -213,8 +217,8 @@ def km_per_degree(lat_deg):
     """
     require_range("latitude", lat_deg, -90.0, 90.0, unit="°")
     phi = jnp.radians(jnp.asarray(lat_deg))
-    w2 = 1.0 - _E2 * jnp.sin(phi) ** 2
-    m = WGS84_A_KM * (1.0 - _E2) / w2 ** 1.5
+    w2 = 1.0 - WGS84_E2 * jnp.sin(phi) ** 2
+    m = WGS84_A_KM * (1.0 - WGS84_E2) / w2 ** 1.5
     n = WGS84_A_KM / jnp.sqrt(w2)
     rad = math.pi / 180.0
     return m * rad, n * jnp.cos(phi) * rad

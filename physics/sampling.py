@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import jax.numpy as jnp
 
-from physics._validate import require_finite, require_range
+from physics.validate import require_finite, require_range
 from physics.geodesy import latlon_from_unit_vector
 
 __all__ = [

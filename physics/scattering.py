@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from jax.typing import ArrayLike
 from jaxtyping import Array, Float
 
-from physics._validate import require_broadcastable, require_range
+from physics.validate import require_broadcastable, require_range
 
 _INV_4PI = 1.0 / (4.0 * math.pi)
 #: Largest depolarization factor a randomly oriented anisotropic molecule can
@@ -304,7 +304,7 @@ def particle_mueller(scattering_angle_deg: ArrayLike, g: ArrayLike = 0.8, p_max:
     g : array
         Henyey–Greenstein asymmetry parameter of the intensity phase
         [unitless], −1 < g < 1 (ignored when ``phase_sr`` is given).
-        0.8: an illustrative forward-peaked value (DESIGN.md's mismatch study).
+        0.8: an illustrative forward-peaked value (docs/design.md's mismatch study).
     p_max : array
         Maximum DoLP (reached at 90°) for unpolarized light [unitless], 0..1.
         0.5: illustrative, not a fit.

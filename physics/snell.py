@@ -11,10 +11,10 @@ import numpy as np
 from jax.typing import ArrayLike
 from jaxtyping import Array, Float
 
-from physics._validate import (is_traced, require_broadcastable, require_finite,
+from physics.validate import (is_traced, require_broadcastable, require_finite,
                                require_positive, require_range)
 
-#: Refractive index of water used throughout unless a scene says otherwise (DESIGN.md).
+#: Refractive index of water used throughout unless a scene says otherwise (docs/design.md).
 N_WATER = 1.333
 
 

@@ -1,6 +1,6 @@
 """Stokes vectors: reference-frame rotation, AoP/DoLP, analyzers and the sensor mosaic.
 
-Conventions (DESIGN.md, "Conventions"): Stokes arrays carry the Stokes index
+Conventions (docs/design.md, "Conventions"): Stokes arrays carry the Stokes index
 LAST, ``[..., 3]`` = (S0, S1, S2) or ``[..., 4]`` = (S0, S1, S2, S3).
 In the image frame ``S1 = I0 − I90`` and ``S2 = I45 − I135``, analyzer
 angles measured from image +x (+col) toward image +y (−row), and
@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from jax.typing import ArrayLike
 from jaxtyping import Array, Float
 
-from physics._validate import require_broadcastable, require_finite
+from physics.validate import require_broadcastable, require_finite
 
 #: Analyzer angle [°] of each position of the IMX250MZR 2×2 super-pixel
 #: (row, col), (0, 0) top left (Sony IMX250MZR data sheet; FLIR "Polarization

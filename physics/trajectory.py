@@ -32,7 +32,7 @@ import dataclasses
 import jax
 import numpy as np
 
-from physics._validate import require_finite, require_range
+from physics.validate import require_finite, require_range
 from physics.ephemeris import SunTermsGrid, SunTimeTerms, sun_elevation_azimuth
 from physics.utc import J2000_UTC
 
@@ -391,8 +391,8 @@ def sun_trajectory(lat_deg, lon_deg, date, n_samples: int = 64, arc="full",
 
     References
     ----------
-    .. [1] The paper (reference/paper-global-underwater-geolocation.txt),
-       "Trajectories are stratified to 64 evenly spaced samples" and partial
+    .. [1] S. Aghajanzadeh et al., "Global Underwater Geolocation from
+       Time-Lapse Polarization Imagery": "Trajectories are stratified to 64 evenly spaced samples" and partial
        arcs "(morning-only, afternoon-only)".
     """
     if int(n_samples) != n_samples or n_samples < 2:

@@ -3,8 +3,12 @@
 Each module in :mod:`polargeo.commands` defines ``register(app)``; they are
 discovered here so that adding a command never edits this file.
 
-Errors: any ``ValueError``/``OSError``/``KeyError``/``TypeError`` escaping a command is printed as one line on stderr with exit status 2; no
-traceback. Set ``POLARGEO_DEBUG=1`` to see the traceback instead.
+Errors: bad input -- :class:`formats.InputError`, and the ``ValueError`` /
+``OSError`` that library code raises at the input edge with a one-line
+message naming the file or argument -- is printed as that one line on stderr
+with exit status 2. Anything else is a bug in polargeo: a short "internal
+error, please report" line and exit status 1. ``--debug`` (or
+``POLARGEO_DEBUG=1``) shows the traceback instead, for either.
 """
 
 from __future__ import annotations
@@ -28,9 +32,22 @@ app = typer.Typer(
 )
 
 
+_debug = {"on": False}
+
+
 @app.callback()
-def _root() -> None:
+def _root(debug: bool = typer.Option(False, "--debug", help="Show the traceback of any error.")) -> None:
     """Underwater geolocation from the polarized sky seen through the water."""
+    _debug["on"] = debug
+
+
+def _debugging() -> bool:
+    return _debug["on"] or os.environ.get("POLARGEO_DEBUG", "") not in ("", "0")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def _register_all() -> None:
@@ -56,12 +73,17 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit(130)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
-    except (ValueError, OSError, KeyError, TypeError) as exc:
-        if os.environ.get("POLARGEO_DEBUG"):
+    except (ValueError, OSError) as exc:     # bad input (formats.InputError is a ValueError): the user can fix it
+        if _debugging():
             raise
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"polargeo: error: {msg}", file=sys.stderr)
+        print(f"polargeo: error: {_first_line(exc)}", file=sys.stderr)
         sys.exit(2)
+    except Exception as exc:                            # a bug: say so, never dress it up as bad input
+        if _debugging():
+            raise
+        print(f"polargeo: internal error ({type(exc).__name__}: {_first_line(exc)}); please report it "
+              "with the output of `polargeo --debug ...`", file=sys.stderr)
+        sys.exit(1)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

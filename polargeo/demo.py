@@ -48,7 +48,7 @@ def plot_curve(path: Path, result, truth_elev, title: str) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from render.frame_io import atomic_path
+    from formats import atomic_path
 
     c = result.curve
     # Hours since the first frame's UTC midnight: a day at lon −156° runs past 24 h, no wrap.
@@ -94,9 +94,9 @@ def run_demo(out: str | Path = "demo_out", *, site: str = "florida_keys", day: s
     import numpy as np
 
     from physics.ephemeris import sun_position
-    from polargeo.evaluate import SHIPPED_CORRECTION
+    from scenes import SHIPPED_CORRECTION
     from polargeo.locate import locate_sequence, write_geojson
-    from render.render_frame import render_sequence
+    from render import render_sequence
     from scenes import load_site
 
     s = load_site(site)

@@ -1,7 +1,7 @@
 """The end-to-end "locate" pipeline: a sequence folder → an estimator → the shared solver → GeoJSON.
 
-Application layer (DESIGN.md): the only place that knows the frame files
-(:mod:`render.frame_io`), the per-frame estimator (:mod:`inversion.frame_fit`),
+Application layer (docs/design.md): the only place that knows the frame files
+(:mod:`formats`), the per-frame estimator (:mod:`inversion.frame_fit`),
 the optional model-mismatch correction (:mod:`inversion.mismatch`) and the
 shared solver (:mod:`inversion.geolocate`).
 
@@ -15,12 +15,12 @@ the estimate, for ``error_km`` and the elevation RMSE only.
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from polargeo.report import finite_or_none
 
 #: The estimators ``polargeo locate --method`` knows.
 METHODS = ("analytic",)
@@ -46,10 +46,8 @@ class ElevationCurve:
     def rows(self) -> list[dict[str, Any]]:
         from physics.utc import format_utc
 
-        def f(x):
-            return float(x) if math.isfinite(float(x)) else None
-
         stamps = [None if np.isnat(t) else format_utc(t) for t in self.utc]
+        f = finite_or_none
         return [{"utc": stamps[i], "elevation_deg": f(self.elevation_deg[i]), "sigma_deg": f(self.sigma_deg[i]),
                  "heading_deg": f(self.heading_deg[i]), "used": bool(self.used[i]),
                  "agreement": f(self.fit.agreement[i]), "contrast": f(self.fit.contrast[i]),
@@ -64,7 +62,7 @@ def fit_sequence(folder, *, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, co
     to one, or None) is applied to the fitted elevations and sigmas.
     """
     from inversion.frame_fit import fit_frames
-    from render.frame_io import read_sequence
+    from formats import read_sequence
 
     seq = read_sequence(folder)
     stokes, masks = seq.load()                 # ValueError for frames of different sizes
@@ -102,7 +100,7 @@ def _frame_times(frames) -> np.ndarray:
 def fit_frame_files(paths, *, fov_deg: float = 185.0, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG,
                     correction=None, water: str | None = None):
     """Fit single frame files (camera: centred equidistant fisheye of ``fov_deg``): ElevationCurve."""
-    from render.frame_io import read_frame
+    from formats import read_frame
 
     frames = [read_frame(p).without_truth() for p in paths]
     fit = fit_loaded_frames(frames, fov_deg=fov_deg)
@@ -114,7 +112,9 @@ def _load_correction(correction):
 
     if correction is None or isinstance(correction, MismatchCorrection):
         return correction
-    return MismatchCorrection.load(correction)
+    from polargeo.correction_io import load_correction
+
+    return load_correction(correction)
 
 
 def _curve(utc, fit, sigma_floor_deg, correction, water) -> ElevationCurve:
@@ -143,30 +143,25 @@ class LocateResult:
     source: str
 
     def to_geojson(self) -> dict[str, Any]:
-        """RFC 7946 Feature: Point [lon, lat] (WGS84) with the DESIGN.md properties."""
+        """RFC 7946 Feature: Point [lon, lat] (WGS84) with the docs/design.md properties."""
         g = self.geolocation
         props = {
             "method": self.method, "lat": g.lat_deg, "lon": g.lon_deg,
-            "sigma_ns_km": _num(g.ellipse.sigma_ns_km), "sigma_ew_km": _num(g.ellipse.sigma_ew_km),
-            "semi_major_km": _num(g.ellipse.semi_major_km), "semi_minor_km": _num(g.ellipse.semi_minor_km),
-            "orientation_deg": _num(g.ellipse.orientation_deg),
-            "crlb_sigma_ns_km": _num(g.crlb_ellipse.sigma_ns_km),
-            "crlb_sigma_ew_km": _num(g.crlb_ellipse.sigma_ew_km),
+            "sigma_ns_km": finite_or_none(g.ellipse.sigma_ns_km), "sigma_ew_km": finite_or_none(g.ellipse.sigma_ew_km),
+            "semi_major_km": finite_or_none(g.ellipse.semi_major_km), "semi_minor_km": finite_or_none(g.ellipse.semi_minor_km),
+            "orientation_deg": finite_or_none(g.ellipse.orientation_deg),
+            "crlb_sigma_ns_km": finite_or_none(g.crlb_ellipse.sigma_ns_km),
+            "crlb_sigma_ew_km": finite_or_none(g.crlb_ellipse.sigma_ew_km),
             "error_km": self.error_km, "elevation_rmse_deg": self.elevation_rmse_deg,
-            "chi2_reduced": _num(g.chi2_reduced),
+            "chi2_reduced": finite_or_none(g.chi2_reduced),
             "second_mode": None if g.second is None else g.second.to_dict(),
             "ambiguous": g.ambiguous, "ill_posed": g.ill_posed, "reasons": list(g.reasons),
             "n_frames": int(self.curve.utc.size), "n_used": int(g.n_samples),
-            "bias_deg": _num(g.bias_deg), "correction": self.correction, "source": self.source,
+            "bias_deg": finite_or_none(g.bias_deg), "correction": self.correction, "source": self.source,
             "elevation_curve": self.curve.rows(),
         }
         return {"type": "Feature", "geometry": {"type": "Point", "coordinates": [g.lon_deg, g.lat_deg]},
                 "properties": props}
-
-
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def locate_sequence(folder, *, method: str = "analytic", correction=None, water: str | None = None,
@@ -177,7 +172,7 @@ def locate_sequence(folder, *, method: str = "analytic", correction=None, water:
     Parameters
     ----------
     folder : path
-        A sequence folder (``sequence.json`` + frames, DESIGN.md).
+        A sequence folder (``sequence.json`` + frames, docs/design.md).
     method : {'analytic'}
         The per-frame estimator.
     correction : MismatchCorrection, path or None
@@ -197,7 +192,7 @@ def locate_sequence(folder, *, method: str = "analytic", correction=None, water:
     ------
     ValueError
         An unknown method, no frame with signal (night), fewer than 3 usable
-        frames, and everything :func:`render.frame_io.read_sequence` rejects
+        frames, and everything :func:`formats.read_sequence` rejects
         (zone-less or unordered timestamps, frames of different sizes).
     """
     import jax
@@ -244,7 +239,7 @@ def mismatch_pairs(paths, *, fov_deg: float = 185.0):
     the renderer; the fit itself sees only the pixels. Frames without signal
     are dropped.
     """
-    from render.frame_io import read_frame
+    from formats import read_frame
 
     frames = [read_frame(p) for p in paths]
     missing = [str(f.path) for f in frames if "sun_elevation_deg" not in f.attrs or "water" not in f.attrs]
@@ -273,16 +268,18 @@ def train_correction(paths, *, exclude_waters=(), degree: int = 4, fov_deg: floa
                                    provenance={"renderer": renderer, "n_frames": int(len(paths)),
                                                "frames_from": sorted({str(Path(p).parent) for p in paths})})
     if out is not None:
-        corr.save(out)
+        from polargeo.correction_io import save_correction
+
+        save_correction(corr, out)
     return corr
 
 
 def write_geojson(path, result: LocateResult) -> Path:
     """Write the estimate as GeoJSON, atomically."""
-    from render.frame_io import write_text_atomic
+    from formats import write_json
 
     path = Path(path)
-    write_text_atomic(path, json.dumps(result.to_geojson(), indent=1) + "\n")
+    write_json(path, result.to_geojson())
     return path
 
 

@@ -1,7 +1,7 @@
 """Mitsuba 3 start-up: find LLVM, pick the polarized variant, register our plugins.
 
 The pip wheels of drjit/mitsuba carry no LLVM; the JIT (``llvm_*``) variants
-load a system ``libLLVM`` at import time (DESIGN.md, "Facts verified on this
+load a system ``libLLVM`` at import time (docs/design.md, "Facts verified on this
 platform"): Debian's ``libllvm19`` works, LLVM 15 crashes in code generation
 and LLVM 14 is refused. So this module must run *before* drjit is imported:
 it points ``DRJIT_LIBLLVM_PATH`` at LLVM 19 when the variable is unset and the

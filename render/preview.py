@@ -4,15 +4,14 @@ AoP is shown on matplotlib's ``twilight`` map over (−90°, 90°]: cyclic, so
 −90° and +90° (the same orientation) get the same colour. DoLP is shown on
 ``viridis`` over [0, 1] (or [0, max] with ``dolp_max``). Pixels outside the
 image circle are drawn in grey. Images keep the frame's orientation: row 0 at
-the top, AoP measured from image +x toward +y (DESIGN.md).
+the top, AoP measured from image +x toward +y (docs/design.md).
 
-``python -m render.preview --water-types docs/water_types.png`` renders the
-README figure comparing the water types.
+``polargeo preview --water-types docs/water_types.png`` renders the README
+figure comparing the water types.
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 from pathlib import Path
 
@@ -59,14 +58,11 @@ def _figure(panels, titles, suptitle=None, dolp_max=1.0, rows=1):
 
 
 def _save(fig, path: str | os.PathLike) -> Path:
-    from render.frame_io import atomic_path
+    from formats import atomic_path
 
     path = Path(path)
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; a figure is for everyone
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -93,7 +89,7 @@ def water_types_figure(path: str | os.PathLike, elevation_deg: float = 45.0, azi
     from physics.fisheye import FisheyeCamera
     from physics.single_scattering import single_scattering_stokes
     from render.render_frame import render_frame
-    from scenes._load import list_waters, load_water
+    from scenes import list_waters, load_water
 
     names = [n for n in ("clear", "coastal", "turbid") if n in list_waters()]
     w = load_water("clear")
@@ -116,20 +112,3 @@ def water_types_figure(path: str | os.PathLike, elevation_deg: float = 45.0, azi
                   suptitle=(f"sun elevation {elevation_deg:g}°, azimuth {azimuth_deg:g}° (heading 0: image up = "
                             f"North); camera 1 m deep; renders: multiple scattering, sky={sky}, {spp} spp"))
     return _save(fig, path)
-
-
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description="Render PNG previews of the water types.")
-    ap.add_argument("--water-types", default="docs/water_types.png", help="output PNG")
-    ap.add_argument("--elevation", type=float, default=45.0)
-    ap.add_argument("--azimuth", type=float, default=30.0)
-    ap.add_argument("--size", type=int, default=96)
-    ap.add_argument("--spp", type=int, default=256)
-    ap.add_argument("--sky", default="rayleigh")
-    args = ap.parse_args(argv)
-    out = water_types_figure(args.water_types, args.elevation, args.azimuth, args.size, args.spp, args.sky)
-    print(f"wrote {out}")
-
-
-if __name__ == "__main__":
-    main()

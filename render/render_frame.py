@@ -1,12 +1,11 @@
 """Render reference frames and day-long sequences with the Mitsuba water scene.
 
 :func:`render_frame` renders one frame (Stokes S0..S3 in the image frame of
-DESIGN.md plus its header attributes) from a sun elevation/azimuth or from
-(lat, lon, UTC) through :func:`physics.ephemeris.sun_position`;
-:func:`render_sequence` renders a time-lapse folder (``sequence.json`` +
-``frames/NNNN.exr``) for a site and day, resumably.
+docs/design.md plus its header attributes) from a sun elevation/azimuth or
+from (lat, lon, UTC) through :func:`physics.ephemeris.sun_position`; day-long
+sequences are :mod:`render.sequence`.
 
-Variance reduction of multiple scattering (DESIGN.md asks to say which):
+Variance reduction of multiple scattering:
 with ``ms_filter_px > 0`` a frame is the sum of
 
 * a single-scattering render (``max_depth`` 2: the sun scattered once, plus
@@ -33,11 +32,11 @@ import functools
 import math
 import os
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from render.scene import SKY_MODELS, SceneSettings, WaterScene
+from render.scene import SKY_DOLP_MAX, SKY_MODELS, SceneSettings, WaterScene
 
 #: Default volpath depth: enough for turbid water (S0 within ~1% of depth 128 there; clear
 #: water converges by 8). Russian roulette from depth 5 keeps the mean path much shorter.
@@ -136,6 +135,10 @@ class RenderRequest:
     seed: int = 0
     surface_tilt_deg: float = 0.0
     surface_tilt_azimuth_deg: float = 0.0
+    sky_dolp_max: float = SKY_DOLP_MAX
+    overcast_fraction: float = 0.0
+    sun_dimming: float = 1.0
+    wind_speed_m_s: float = 0.0
 
     def filter_px(self) -> float:
         """The multiple-scattering filter width [px] (default size/32; 0 = off; none for max_depth 2)."""
@@ -147,7 +150,7 @@ class RenderRequest:
 
 
 def _validate(req: RenderRequest):
-    from scenes._load import load_water
+    from scenes import load_water
 
     water = load_water(req.water)
     if not (math.isfinite(req.sun_elevation_deg) and 0.0 < req.sun_elevation_deg <= 90.0):
@@ -164,16 +167,72 @@ def _validate(req: RenderRequest):
         raise ValueError(f"unknown sky {req.sky!r}; known: {', '.join(SKY_MODELS)}")
     if req.filter_px() < 0:
         raise ValueError(f"ms_filter_px must be >= 0 (got {req.ms_filter_px})")
+    for name in ("sky_dolp_max", "overcast_fraction", "sun_dimming"):
+        v = getattr(req, name)
+        if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+            raise ValueError(f"{name} must be in [0, 1] (got {v})")
+    if not (math.isfinite(req.wind_speed_m_s) and req.wind_speed_m_s >= 0):
+        raise ValueError(f"wind_speed_m_s must be >= 0 (got {req.wind_speed_m_s})")
     return water
+
+
+def make_request(sun_elevation_deg: float, sun_azimuth_deg: float, **settings) -> RenderRequest:
+    """The :class:`RenderRequest` that :func:`render_frame` renders for a sun position and settings.
+
+    One place converts the arguments, so a caller that predicts a frame's
+    :func:`request_key` (the sequence resume) gets exactly the renderer's.
+    """
+    types = {f.name: f.type for f in dataclasses.fields(RenderRequest)}
+    unknown = sorted(set(settings) - set(types))
+    if unknown:
+        raise TypeError(f"unknown render setting(s) {', '.join(unknown)}")
+    conv = {"size": int, "spp": int, "max_depth": int, "seed": int}
+    kw = {}
+    for k, v in settings.items():
+        if k in conv:
+            kw[k] = conv[k](v)
+        elif k in ("water", "sky") or (k == "ms_filter_px" and v is None):
+            kw[k] = v
+        else:
+            kw[k] = float(v)
+    return RenderRequest(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg), **kw)
+
+
+def request_key(req: RenderRequest) -> str:
+    """A digest of everything that changes a pixel of ``req``'s frame (the render resume key).
+
+    Every field of :class:`RenderRequest` (the water as its full optical
+    properties, not its name), the resolved multiple-scattering filter and
+    the Mitsuba version and variant; a frame on disk is reused only when its
+    ``render_key`` attribute equals this.
+    """
+    import hashlib
+    import json
+
+    from render.mitsuba_setup import setup_mitsuba
+    from scenes import load_water
+
+    setup_mitsuba()
+    import mitsuba as mi
+
+    d = dataclasses.asdict(req)
+    d["water"] = load_water(req.water).to_dict()
+    d["ms_filter_px"] = req.filter_px()
+    d["mitsuba"] = [mi.__version__, mi.variant()]
+    text = json.dumps(d, sort_keys=True, default=float)
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def render_stokes(req: RenderRequest) -> np.ndarray:
     """Render one frame: float32 [H, W, 4] Stokes (S0..S3) in the image frame."""
     water = _validate(req)
-    common = dict(size=int(req.size), fov_deg=float(req.fov_deg), sky=req.sky, n_water=water.n_water)
+    common = dict(size=int(req.size), fov_deg=float(req.fov_deg), sky=req.sky, n_water=water.n_water,
+                  waves=req.wind_speed_m_s > 0)
     frame = dict(sun_elevation_deg=req.sun_elevation_deg, sun_azimuth_deg=req.sun_azimuth_deg,
                  water=water, heading_deg=req.heading_deg, depth_m=req.depth_m, sky_ratio=req.sky_ratio,
-                 surface_tilt_deg=req.surface_tilt_deg, surface_tilt_azimuth_deg=req.surface_tilt_azimuth_deg)
+                 surface_tilt_deg=req.surface_tilt_deg, surface_tilt_azimuth_deg=req.surface_tilt_azimuth_deg,
+                 sky_dolp_max=req.sky_dolp_max, overcast_fraction=req.overcast_fraction,
+                 sun_dimming=req.sun_dimming, wind_speed_m_s=req.wind_speed_m_s)
     full_scene = get_scene(SceneSettings(max_depth=int(req.max_depth), **common))
     full_scene.set_frame(**frame)
     full = full_scene.render(req.spp, req.seed)
@@ -202,7 +261,9 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
                  max_depth: int = DEFAULT_MAX_DEPTH, sky: str = "rayleigh",
                  sky_ratio: float = DEFAULT_SKY_RATIO, depth_m: float = 1.0, fov_deg: float = 185.0,
                  ms_filter_px: float | None = None, seed: int = 0, surface_tilt_deg: float = 0.0,
-                 surface_tilt_azimuth_deg: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
+                 surface_tilt_azimuth_deg: float = 0.0, sky_dolp_max: float = SKY_DOLP_MAX,
+                 overcast_fraction: float = 0.0, sun_dimming: float = 1.0,
+                 wind_speed_m_s: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
     """Render one frame from a sun position, or from (lat, lon, UTC).
 
     Parameters
@@ -239,12 +300,20 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
         Sampler seed.
     surface_tilt_deg, surface_tilt_azimuth_deg : float
         Nuisance: tilt of the flat surface [°, < 45] toward an azimuth [°].
+    sky_dolp_max : float
+        The sky's maximum DoLP, 90° from the sun [unitless, 0..1] (``rayleigh`` sky).
+    overcast_fraction : float
+        Unpolarized (cloud) share of the sky radiance [0..1].
+    sun_dimming : float
+        Fraction of the direct sun reaching the surface [0..1] (cloud over the sun).
+    wind_speed_m_s : float
+        Wind speed [m/s]: Cox–Munk wave slopes on the surface (0 = flat).
 
     Returns
     -------
     stokes : numpy.ndarray, float32 [size, size, 4]
     attrs : dict
-        Header attributes of DESIGN.md (``utc``, ``sun_elevation_deg``,
+        Header attributes of docs/design.md (``utc``, ``sun_elevation_deg``,
         ``sun_azimuth_deg``, ``heading_deg``, ``lat``, ``lon``, ``water``,
         ``renderer``) plus ``spp``, ``max_depth``, ``depth_m``, ``sky``,
         ``sky_ratio``, ``fov_deg``.
@@ -268,14 +337,14 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
         raise ValueError("give the sun elevation (and azimuth), or utc with lat and lon")
     sun_azimuth_deg = 0.0 if sun_azimuth_deg is None else float(sun_azimuth_deg)
     setup_mitsuba()
-    req = RenderRequest(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=sun_azimuth_deg,
-                        heading_deg=float(heading_deg), water=water, size=int(size), spp=int(spp),
-                        max_depth=int(max_depth), sky=sky, sky_ratio=float(sky_ratio),
-                        depth_m=float(depth_m), fov_deg=float(fov_deg), ms_filter_px=ms_filter_px,
-                        seed=int(seed), surface_tilt_deg=float(surface_tilt_deg),
-                        surface_tilt_azimuth_deg=float(surface_tilt_azimuth_deg))
+    req = make_request(sun_elevation_deg, sun_azimuth_deg, heading_deg=heading_deg, water=water, size=size,
+                       spp=spp, max_depth=max_depth, sky=sky, sky_ratio=sky_ratio, depth_m=depth_m,
+                       fov_deg=fov_deg, ms_filter_px=ms_filter_px, seed=seed,
+                       surface_tilt_deg=surface_tilt_deg, surface_tilt_azimuth_deg=surface_tilt_azimuth_deg,
+                       sky_dolp_max=sky_dolp_max, overcast_fraction=overcast_fraction, sun_dimming=sun_dimming,
+                       wind_speed_m_s=wind_speed_m_s)
     stokes = render_stokes(req)
-    from scenes._load import load_water
+    from scenes import load_water
 
     attrs: dict[str, Any] = {
         "sun_elevation_deg": req.sun_elevation_deg,
@@ -284,7 +353,10 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
         "water": load_water(water).name,
         "renderer": renderer_description(req),
         "spp": req.spp, "max_depth": req.max_depth, "depth_m": req.depth_m, "sky": req.sky,
-        "sky_ratio": req.sky_ratio, "fov_deg": req.fov_deg,
+        "sky_ratio": req.sky_ratio, "fov_deg": req.fov_deg, "sky_dolp_max": req.sky_dolp_max,
+        "overcast_fraction": req.overcast_fraction, "sun_dimming": req.sun_dimming,
+        "wind_speed_m_s": req.wind_speed_m_s,
+        "render_key": request_key(req),
     }
     if req.surface_tilt_deg:
         attrs.update(surface_tilt_deg=req.surface_tilt_deg, surface_tilt_azimuth_deg=req.surface_tilt_azimuth_deg)
@@ -308,7 +380,7 @@ def check_writable(path: str | os.PathLike) -> Path:
 
 def render_frame_to_file(path: str | os.PathLike, **kwargs) -> tuple[Path, dict[str, Any]]:
     """Render a frame (:func:`render_frame` arguments) and write it as OpenEXR; returns (path, attrs)."""
-    from render.frame_io import write_frame
+    from formats import write_frame
 
     path = check_writable(path)
     stokes, attrs = render_frame(**kwargs)
@@ -316,139 +388,6 @@ def render_frame_to_file(path: str | os.PathLike, **kwargs) -> tuple[Path, dict[
     return path, attrs
 
 
-# ---------------------------------------------------------------------------
-# sequences
-
-
-def sequence_times(lat: float, lon: float, day: str, n_frames: int = 64,
-                   min_elevation_deg: float = 1.0):
-    """UTC times and sun positions of a day's frames.
-
-    Uses :func:`physics.trajectory.sun_trajectory` (the paper's evenly spaced
-    daylight samples) between the moments the sun crosses
-    ``min_elevation_deg`` (a grazing sun cannot be rendered).
-
-    Returns
-    -------
-    times : numpy.ndarray of datetime64[ns] [N]
-    elevation_deg, azimuth_deg : numpy.ndarray [N]
-    """
-    from physics.trajectory import sun_trajectory
-
-    traj = sun_trajectory(float(lat), float(lon), str(day), n_samples=int(n_frames),
-                          threshold_deg=float(min_elevation_deg))
-    if str(np.asarray(traj.kind)) == "polar_night":
-        raise ValueError(f"the sun stays below {min_elevation_deg}° all day on {day} at ({lat}, {lon}): "
-                         "nothing to render")
-    times = np.asarray(traj.times).reshape(-1)
-    el = np.asarray(traj.elevation_deg, dtype=float).reshape(-1)
-    az = np.asarray(traj.azimuth_deg, dtype=float).reshape(-1)
-    keep = el > 0.0
-    return times[keep], el[keep], az[keep]
-
-
-def _frame_matches(frame, *, utc, size, water, spp, max_depth, sky, heading_deg, lat, lon) -> bool:
-    """True when a frame on disk was rendered for this request (resume keeps only those)."""
-    from physics.utc import format_utc
-    from scenes._load import load_water
-
-    a = frame.attrs
-    want = {"utc": format_utc(utc), "water": load_water(water).name, "sky": sky}
-    if any(str(a.get(k)) != v for k, v in want.items()):
-        return False
-    if frame.shape != (int(size), int(size)):
-        return False
-    nums = {"spp": spp, "max_depth": max_depth, "heading_deg": heading_deg, "lat": lat, "lon": lon}
-    return all(k in a and abs(float(a[k]) - float(v)) < 1e-4 for k, v in nums.items())
-
-
-def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: str, water="clear",
-                    n_frames: int = 64, heading_deg: float = 0.0, size: int = 64, spp: int = 64,
-                    max_depth: int = DEFAULT_MAX_DEPTH, sky: str = "rayleigh",
-                    sky_ratio: float = DEFAULT_SKY_RATIO, depth_m: float = 1.0, fov_deg: float = 185.0,
-                    ms_filter_px: float | None = None, seed: int = 0, resume: bool = True,
-                    progress: Callable[[int, int, bool], None] | None = None,
-                    surface_tilt_deg: float = 0.0, surface_tilt_azimuth_deg: float = 0.0) -> Path:
-    """Render a day's time-lapse into ``folder`` (``frames/NNNN.exr`` + ``sequence.json``).
-
-    Resumable: frames already on disk (complete files: every write is
-    atomic) are kept unless ``resume`` is False, and only when their header
-    says they were rendered for this request (time, water, size, spp, depth,
-    sky, heading, site); anything else is re-rendered. ``sequence.json`` is written
-    last, so a folder without it is an unfinished sequence.
-
-    Parameters
-    ----------
-    folder : path-like
-        Output folder (created).
-    lat, lon : float
-        Site [°]; written as the sequence's ``truth``.
-    day : str
-        Date ``YYYY-MM-DD``: the local solar day (24 h centred on local solar noon) of that date,
-        as :func:`physics.trajectory.sun_trajectory` defines it.
-    n_frames : int
-        Frames over the daylight span (the paper's 64).
-    progress : callable, optional
-        ``progress(i, n, skipped)`` after each frame.
-    Other parameters are those of :func:`render_frame` (``seed`` is offset by
-    the frame index).
-
-    Returns
-    -------
-    Path
-        The ``sequence.json`` written.
-    """
-    from physics.fisheye import FisheyeCamera
-    from render.frame_io import frame_filename, read_frame, write_frame, write_sequence_json
-
-    folder = Path(folder)
-    try:
-        (folder / "frames").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OSError(f"{folder}: cannot create the sequence folder ({exc.strerror})") from None
-    check_writable(folder / "frames" / "probe.exr")
-    times, el, az = sequence_times(lat, lon, day, n_frames)
-    files = []
-    for i, (t, e, a) in enumerate(zip(times, el, az)):
-        name = frame_filename(i)
-        path = folder / name
-        skipped = False
-        if resume and path.is_file():
-            try:
-                skipped = _frame_matches(read_frame(path), utc=t, size=size, water=water, spp=spp,
-                                         max_depth=max_depth, sky=sky, heading_deg=heading_deg,
-                                         lat=lat, lon=lon)
-            except (OSError, ValueError):
-                skipped = False
-        if not skipped:
-            stokes, attrs = render_frame(float(e), float(a), heading_deg=heading_deg, water=water,
-                                         size=size, spp=spp, max_depth=max_depth, sky=sky,
-                                         sky_ratio=sky_ratio, depth_m=depth_m, fov_deg=fov_deg,
-                                         ms_filter_px=ms_filter_px, seed=seed + i,
-                                         surface_tilt_deg=surface_tilt_deg,
-                                         surface_tilt_azimuth_deg=surface_tilt_azimuth_deg)
-            attrs.update(utc=t, lat=float(lat), lon=float(lon))
-            write_frame(path, stokes, attrs)
-        files.append(name)
-        if progress is not None:
-            progress(i, len(times), skipped)
-    camera = FisheyeCamera.square(int(size), float(fov_deg))
-    return write_sequence_json(folder, files, times, camera, truth={"lat": float(lat), "lon": float(lon)})
-
-
-def render_site_sequence(folder: str | os.PathLike, site: str, day: str | None = None, water=None,
-                         **kwargs) -> Path:
-    """:func:`render_sequence` at one of the paper's sites (``scenes/sites.toml``).
-
-    ``day`` defaults to the site's representative capture day and ``water``
-    to its water type.
-    """
-    from scenes._load import load_site
-
-    s = load_site(site)
-    return render_sequence(folder, lat=s.lat, lon=s.lon, day=day or s.day, water=water or s.water, **kwargs)
-
-
-__all__ = ["RenderRequest", "render_site_sequence", "render_stokes", "render_frame", "render_frame_to_file", "render_sequence",
-           "sequence_times", "sun_from_time", "filter_multiple_scattering", "get_scene",
-           "check_writable", "DEFAULT_MAX_DEPTH", "DEFAULT_SKY_RATIO"]
+__all__ = ["RenderRequest", "make_request", "request_key", "render_stokes", "render_frame", "render_frame_to_file",
+           "sun_from_time", "filter_multiple_scattering", "get_scene", "check_writable", "DEFAULT_MAX_DEPTH",
+           "DEFAULT_SKY_RATIO"]

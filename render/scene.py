@@ -12,7 +12,8 @@ Light:
   (cos θi/cos θt per unit incident irradiance) and the analytic attenuation
   up to the surface (see that plugin for why);
 * the sky (optional): a uniform-radiance dome, Rayleigh-polarized
-  (``rayleigh_sky``, the default) or unpolarized (``constant``), seen
+  (``rayleigh_sky``, the default; its maximum DoLP and unpolarized cloud
+  share are frame parameters) or unpolarized (``constant``), seen
   through the real dielectric surface — Snell's window, total internal
   reflection beyond it. Its radiance L is set by ``sky_ratio`` = πL/E_sun,
   the diffuse horizontal irradiance over the direct-normal irradiance
@@ -43,6 +44,23 @@ SKY_MODELS = ("rayleigh", "uniform", "none")
 SKY_DOLP_MAX = 0.75
 
 
+def cox_munk_mean_square_slope(wind_speed_m_s: float) -> float:
+    """Total mean square slope σ² = 0.003 + 5.12e-3·U of a clean sea surface [unitless].
+
+    U is the wind speed 12.5 m above the sea [m/s]; σ² is the sum of the
+    up- and cross-wind slope variances (used here as an isotropic Gaussian).
+
+    References
+    ----------
+    Cox, C. & Munk, W. (1954). Measurement of the roughness of the sea
+    surface from photographs of the sun's glitter. *J. Opt. Soc. Am.*
+    44(11), 838–850 (σ² = 0.003 + 5.12·10⁻³ U ± 0.004).
+    """
+    if not (math.isfinite(wind_speed_m_s) and wind_speed_m_s >= 0):
+        raise ValueError(f"wind_speed_m_s must be >= 0 (got {wind_speed_m_s})")
+    return 0.003 + 5.12e-3 * float(wind_speed_m_s) if wind_speed_m_s > 0 else 0.0
+
+
 @dataclasses.dataclass(frozen=True)
 class SceneSettings:
     """What fixes the compiled kernel of a scene.
@@ -63,6 +81,9 @@ class SceneSettings:
         Refractive index of the water [unitless].
     rr_depth : int
         Depth from which Russian roulette may end paths.
+    waves : bool
+        A wind-roughened surface (``wavy_dielectric``, slopes set per frame
+        from the wind speed) instead of the flat ``dielectric``.
     """
 
     size: int = 64
@@ -71,6 +92,7 @@ class SceneSettings:
     sky: str = "rayleigh"
     n_water: float = 1.333
     rr_depth: int = 5
+    waves: bool = False
 
     def __post_init__(self):
         if int(self.size) < 2:
@@ -108,6 +130,11 @@ def scene_dict(settings: SceneSettings) -> dict:
                     "bsdf": {"type": "dielectric", "int_ior": float(settings.n_water), "ext_ior": 1.0},
                     "interior": {"type": "ref", "id": "water"}},
     }
+    if settings.waves:
+        import render.plugins.wavy_surface  # noqa: F401  (registers wavy_dielectric)
+
+        d["surface"]["bsdf"] = {"type": "wavy_dielectric", "int_ior": float(settings.n_water), "ext_ior": 1.0,
+                                "mean_square_slope": 0.0}
     if settings.sky == "uniform":
         d["sky"] = {"type": "constant", "radiance": 0.0, "sampling_weight": 0.0}
     elif settings.sky == "rayleigh":
@@ -135,7 +162,9 @@ class WaterScene:
 
     def set_frame(self, *, sun_elevation_deg: float, sun_azimuth_deg: float, water,
                   heading_deg: float = 0.0, depth_m: float = 1.0, sky_ratio: float = 0.1,
-                  surface_tilt_deg: float = 0.0, surface_tilt_azimuth_deg: float = 0.0) -> dict:
+                  surface_tilt_deg: float = 0.0, surface_tilt_azimuth_deg: float = 0.0,
+                  sky_dolp_max: float = SKY_DOLP_MAX, overcast_fraction: float = 0.0,
+                  sun_dimming: float = 1.0, wind_speed_m_s: float = 0.0) -> dict:
         """Update the sun, camera, water and sky for the next render.
 
         Parameters
@@ -150,7 +179,21 @@ class WaterScene:
         depth_m : float
             Camera depth below the surface [m], > 0.
         sky_ratio : float
-            πL_sky/E_sun [unitless], ≥ 0 (ignored without a sky).
+            πL_sky/E_sun [unitless], ≥ 0 (ignored without a sky), relative to
+            the undimmed direct sun.
+        sky_dolp_max : float
+            The Rayleigh sky's maximum DoLP, 90° from the sun, in [0, 1].
+        overcast_fraction : float
+            Unpolarized (cloud) share of the sky radiance, in [0, 1]: the
+            sky's DoLP is scaled by 1 − f at the same radiance.
+        sun_dimming : float
+            Fraction of the direct sun's irradiance that reaches the surface
+            (cloud over the sun), in [0, 1]; the sky keeps its radiance, so a
+            dimmed sun leaves a larger diffuse share.
+        wind_speed_m_s : float
+            Wind speed [m/s] of the wave slopes (Cox–Munk); > 0 needs a scene
+            built with ``SceneSettings(waves=True)``. The waves shape what the
+            camera sees of the sky; the sun is refracted by the mean surface.
         surface_tilt_deg, surface_tilt_azimuth_deg : float
             A nuisance: the flat surface tilted by this angle [°, < 45] toward
             this azimuth [°] (a long swell seen over a small patch); the
@@ -159,11 +202,11 @@ class WaterScene:
         Returns
         -------
         dict
-            The refracted-sun geometry (:func:`render.plugins.fresnel_sun.refracted_sun`).
+            The refracted-sun geometry (:func:`physics.refracted_sun`).
         """
         import mitsuba as mi
 
-        from render.plugins.fresnel_sun import refracted_sun, surface_normal
+        from physics import refracted_sun, surface_normal
 
         if abs(float(water.n_water) - float(self.settings.n_water)) > 1e-9:
             raise ValueError(f"water n_water {water.n_water} differs from the scene's {self.settings.n_water}; "
@@ -174,6 +217,13 @@ class WaterScene:
             raise ValueError(f"heading must be finite (got {heading_deg})")
         if not (math.isfinite(sky_ratio) and sky_ratio >= 0):
             raise ValueError(f"sky_ratio must be >= 0 (got {sky_ratio})")
+        for name, v in (("sky_dolp_max", sky_dolp_max), ("overcast_fraction", overcast_fraction),
+                        ("sun_dimming", sun_dimming)):
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"{name} must be in [0, 1] (got {v})")
+        mss = cox_munk_mean_square_slope(wind_speed_m_s)
+        if mss > 0 and not self.settings.waves:
+            raise ValueError("wind_speed_m_s > 0 needs a scene built with SceneSettings(waves=True)")
         normal = surface_normal(surface_tilt_deg, surface_tilt_azimuth_deg)
         sun = refracted_sun(sun_elevation_deg, sun_azimuth_deg, self.settings.n_water, normal)
         p = self.params
@@ -181,7 +231,9 @@ class WaterScene:
         p["surface.to_world"] = (mi.Transform4f().to_frame(mi.Frame3f(mi.Vector3f([float(x) for x in normal])))
                                  @ mi.Transform4f().scale(SURFACE_HALF_SIZE_M))
         p["sun.direction"] = mi.Vector3f([float(x) for x in sun["direction"]])
-        p["sun.irradiance"] = float(sun["beam_factor"])  # E_sun = 1, normal to the beam in air
+        p["sun.irradiance"] = float(sun["beam_factor"]) * float(sun_dimming)  # E_sun = 1 (undimmed)
+        if self.settings.waves:
+            p["surface.bsdf.mean_square_slope"] = mss
         p["sun.t_avg"] = sun["t_avg"]
         p["sun.t_diff"] = sun["t_diff"]
         p["sun.t_cross"] = sun["t_cross"]
@@ -199,12 +251,16 @@ class WaterScene:
         elif self.settings.sky == "rayleigh":
             p["sky.radiance"] = float(sky_ratio) / math.pi
             p["sky.sun"] = mi.Vector3f([float(x) for x in sun["to_sun_air"]])
+            p["sky.dolp_max"] = float(sky_dolp_max)
+            p["sky.overcast"] = float(overcast_fraction)
         p.update()
         self.frame = dict(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg),
                           heading_deg=float(heading_deg), depth_m=float(depth_m), water=water.name,
                           surface_tilt_deg=float(surface_tilt_deg),
                           surface_tilt_azimuth_deg=float(surface_tilt_azimuth_deg),
-                          sky_ratio=float(sky_ratio) if self.settings.sky != "none" else 0.0)
+                          sky_ratio=float(sky_ratio) if self.settings.sky != "none" else 0.0,
+                          sky_dolp_max=float(sky_dolp_max), overcast_fraction=float(overcast_fraction),
+                          sun_dimming=float(sun_dimming), wind_speed_m_s=float(wind_speed_m_s))
         return sun
 
     def render(self, spp: int = 64, seed: int = 0) -> np.ndarray:

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
+
+from formats import read_toml
 
 _HERE = Path(__file__).resolve().parent
 WATERS_DIR = _HERE / "waters"
@@ -115,14 +116,6 @@ class Site:
     assumed: tuple[str, ...]
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML ({exc})") from None
-
-
 def list_waters() -> list[str]:
     """Names of the water types shipped in ``scenes/waters/``."""
     return sorted(p.stem for p in WATERS_DIR.glob("*.toml"))
@@ -172,16 +165,16 @@ def load_water(name: str) -> WaterType:
     if key.endswith(".toml"):
         if not path.is_file():
             raise ValueError(f"water file {key!r} not found")
-        return _water_from_table(_read_toml(path), key)
+        return _water_from_table(read_toml(path, "water type file"), key)
     known = list_waters()
     if key.lower() not in known:
         raise ValueError(f"unknown water type {key!r}; known: {', '.join(known)} (or a path to a .toml)")
     path = WATERS_DIR / f"{key.lower()}.toml"
-    return _water_from_table(_read_toml(path), str(path))
+    return _water_from_table(read_toml(path, "water type file"), str(path))
 
 
 def _sites_table() -> dict[str, Any]:
-    return _read_toml(SITES_FILE)
+    return read_toml(SITES_FILE, "sites file")
 
 
 def list_sites() -> list[str]:

@@ -1,9 +1,9 @@
-"""Fisheye calibration files and the image circle found in S0 (render/calibration.py)."""
+"""Fisheye calibration files and the image circle found in S0 (camera.calibration, camera.circle)."""
 
 import numpy as np
 import pytest
 
-from render.calibration import FisheyeCalibration, estimate_circle, read_calibration, write_calibration
+from camera import FisheyeCalibration, estimate_circle, read_calibration, write_calibration
 
 
 def disc_image(h, w, cx, cy, r, rng, bright=1000.0, dark=20.0, noise=2.0, ss=4, outer=None):

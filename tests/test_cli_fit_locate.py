@@ -2,8 +2,8 @@
 
 The sequence is synthesized with the analytic model (physics/single_scattering.py)
 at the sun positions of the fast ephemeris for a known place, and written with
-render/frame_io.write_sequence, so the pipeline must find that place. The
-Mitsuba world (multiple scattering) is the lead's end-to-end run (issue 5).
+formats.write_sequence, so the pipeline must find that place. The
+Mitsuba world (multiple scattering) is the end-to-end run of tests/test_evaluate.py.
 Subprocesses share a persistent JAX compilation cache, so only the first pays
 the compile.
 """
@@ -24,7 +24,7 @@ import pytest
 from physics.ephemeris import sun_position
 from physics.fisheye import FisheyeCamera
 from physics.single_scattering import single_scattering_stokes
-from render.frame_io import read_frame, write_frame, write_sequence
+from formats import read_frame, write_frame, write_sequence
 from test_geolocate import day_samples, geodesic_km
 
 POLARGEO = Path(sys.executable).with_name("polargeo")
@@ -189,9 +189,21 @@ def test_fit_trains_a_correction_from_labelled_frames(env, tmp_path):
     out = tmp_path / "mismatch.json"
     p = run(env, "fit", *paths, "--train-correction", out, "--degree", "3")
     assert p.returncode == 0, p.stderr
-    from inversion.mismatch import MismatchCorrection
+    from polargeo.correction_io import load_correction
 
-    corr = MismatchCorrection.load(out)
+    corr = load_correction(out)
     x = np.array([20.0, 50.0])
     np.testing.assert_allclose(corr.apply(x)[0], x + 3.0 * np.cos(np.radians(x)) ** 2, atol=0.1)
     assert corr.provenance["renderer"] == ["analytic (test)"] and corr.provenance["n_pairs"] == {"synthetic": 8}
+
+
+def test_locate_on_a_sequence_never_imports_mitsuba(sequence, env):
+    # Reading frames and locating needs formats/inversion only; the renderer stays unloaded.
+    code = ("import sys\nfrom polargeo.cli import main\nrc = 0\n"
+            "try:\n    main(['locate', sys.argv[1], '--method', 'analytic', '--json'])\n"
+            "except SystemExit as e:\n    rc = e.code\n"
+            "print('RC', rc, sorted(m for m in sys.modules if m.split('.')[0] in ('mitsuba', 'drjit', 'render')))")
+    p = subprocess.run([sys.executable, "-c", code, str(sequence)], capture_output=True, text=True, env=env,
+                       timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "RC 0 []", p.stdout[-2000:]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
-from physics.ephemeris import sun_position_astropy
+from physics import sun_position_astropy
 from polargeo.cli import app
 
 POLARGEO = str(Path(sys.executable).with_name("polargeo"))   # .venv/bin/polargeo

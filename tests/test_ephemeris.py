@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from physics import ephemeris as eph
-from physics.ephemeris import (
+from physics import time_scales
+from physics import (
+    configure_astropy_offline,
     solar_declination_deg,
     sun_elevation_azimuth,
     sun_position,
@@ -65,7 +67,7 @@ def test_equals_pvlib_spa_oracle():
     from pvlib import spa
 
     t, lat, lon = _random_triples(3000, seed=1)
-    dut1, dat = eph.ut1_minus_utc_s(t), eph.tai_minus_utc_s(t)
+    dut1, dat = time_scales.ut1_minus_utc_s(t), time_scales.tai_minus_utc_s(t)
     unix_ut1 = (t - np.datetime64("1970-01-01", "ns")) / np.timedelta64(1, "s") + dut1
     _, _, _, e0, phi, _ = spa.solar_position_numpy(
         unix_ut1, lat, lon, 0.0, 0.0, 0.0, 32.184 + dat - dut1, 0.0, 1)
@@ -115,7 +117,7 @@ def test_ut1_table_matches_astropy():
     # its clamping before 1973-01-02 and after the end of the predictions.
     from astropy.time import Time
 
-    eph.configure_astropy_offline()
+    configure_astropy_offline()
     rng = np.random.default_rng(3)
     t = np.datetime64("1973-01-02", "ns") + (rng.random(500) * 54 * 365.25 * 86400e9).astype(
         np.int64) * _NS
@@ -124,7 +126,7 @@ def test_ut1_table_matches_astropy():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ref = Time(t, scale="utc").delta_ut1_utc
-    assert np.max(np.abs(eph.ut1_minus_utc_s(t) - ref)) < 1e-6
+    assert np.max(np.abs(time_scales.ut1_minus_utc_s(t) - ref)) < 1e-6
 
 
 def test_tai_minus_utc_matches_erfa():
@@ -138,7 +140,7 @@ def test_tai_minus_utc_matches_erfa():
         warnings.simplefilter("ignore")  # "dubious year" outside 1960–now+5
         ref = [erfa.dat(int(s[:4]), int(s[5:7]), int(s[8:10]),
                         int(s[11:13]) / 24.0) for s in dates]
-    assert np.max(np.abs(eph.tai_minus_utc_s(t) - np.array(ref))) < 1e-6
+    assert np.max(np.abs(time_scales.tai_minus_utc_s(t) - np.array(ref))) < 1e-6
 
 
 # USNO "Earth's Seasons and Apsides" 2025 (UT, to the minute): equinox
@@ -204,8 +206,12 @@ def test_broadcast_times_against_locations():
     lon = np.array([[0.0], [120.0], [-60.0]])
     el, az = sun_elevation_azimuth(terms, lat, lon)
     assert el.shape == (3, 5) and az.shape == (3, 5)
-    el_ref, _ = sun_position(t[None, :].repeat(3, 0), lat, lon)
-    np.testing.assert_allclose(np.asarray(el), np.asarray(el_ref), atol=1e-12)
+    # Every (location, time) cell against the independent Astropy reference, point by point.
+    el_ref, az_ref = sun_position_astropy(np.broadcast_to(t, (3, 5)), np.broadcast_to(lat, (3, 5)),
+                                          np.broadcast_to(lon, (3, 5)))
+    np.testing.assert_allclose(np.asarray(el), el_ref, atol=1e-3)
+    daz = (np.asarray(az) - az_ref + 180.0) % 360.0 - 180.0
+    assert np.max(np.abs(daz * np.cos(np.radians(el_ref)))) < 1e-3
 
 
 def test_gradient_matches_finite_differences_under_jit_and_vmap():

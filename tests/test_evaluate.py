@@ -1,127 +1,165 @@
-"""polargeo/evaluate.py: the mismatch correction fitted on real Mitsuba renders, and the shipped file.
+"""polargeo evaluate end to end, in miniature: real Mitsuba renders, the real estimators, a tiny learned model.
 
-Real renders (multiple scattering + Rayleigh sky, the renderer's defaults),
-but few and small: 32x32 px, 16 spp, one water. Physics expectation: the
-single-scattering model fitted to multiply-scattered frames returns
-elevations biased low at mid elevations (issue 5, DESIGN.md measured
-figures; docs/evaluation.md), so a correction fitted on independent renders
-must shrink the mean |bias| on held-out renders.
+Two sites, three days each (the third a partial arc), 16×16 px, 8 frames,
+8 spp: rendering and the analytic jit take most of the time. The tiny
+Polar Transformer is untrained (its numbers mean nothing); what is tested is
+the plumbing: held-out sites, rows, aggregates recomputed from the rows, the
+cache, the figures, and one-line errors for bad input.
 """
 
 from __future__ import annotations
 
+import json
+import shutil
+
 import numpy as np
 import pytest
+import torch
 
-from inversion.mismatch import MismatchCorrection
-from polargeo.evaluate import (SHIPPED_CORRECTION, TRAIN_SEED_OFFSET, fit_mitsuba_correction,
-                               fit_training_frames, render_training_frames, training_geometry)
+from formats import InputError, read_frame, write_frame
+from learned.checkpoint import save_checkpoint
+from learned.model import PolarTransformer, PolarTransformerConfig
+from polargeo import cli
+from polargeo.eval_sequences import RenderConfig, cross_site_specs
+from polargeo.estimators import run_estimator
+from polargeo.evaluate import checkpoint_excluded_sites, evaluate
+from polargeo.results import aggregate, read_report
 
-WATER = "clear"
-SIZE, SPP = 32, 16
-TRAIN_ELEVATIONS = (15.0, 25.0, 35.0, 45.0, 55.0, 70.0, 85.0)
-TEST_ELEVATIONS = (20.0, 30.0, 40.0, 50.0, 62.0)
+SITES = ["lake_ohrid", "rio_ceballos"]
+CONFIG = RenderConfig(size=16, spp=8, frames=8)
+ESTIMATORS = ["analytic", "learned", "learned_curve"]
+TINY = dict(seq_len=16, image_size=16, cnn_channels=(8, 16), feature_dim=16, d_model=32, n_layers=1,
+            n_heads=2, curve_hidden=32, point_dim=16, point_layers=1, point_heads=2)
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    work = tmp_path_factory.mktemp("train")
-    corr, pairs = fit_mitsuba_correction(None, [WATER], work_dir=work, elevations=TRAIN_ELEVATIONS, repeats=1,
-                                         size=SIZE, spp=SPP, degree=3)
-    return corr, pairs, work
+def ckpt(tmp_path_factory):
+    """A tiny checkpoint whose (recorded) training excluded lake_ohrid only."""
+    torch.manual_seed(0)
+    model = PolarTransformer(PolarTransformerConfig(**TINY)).eval()
+    return save_checkpoint(tmp_path_factory.mktemp("ck") / "tiny", model,
+                           provenance={"data": {"source": "synth", "exclude_sites": ["lake_ohrid"]}})
 
 
 @pytest.fixture(scope="module")
-def held_out(tmp_path_factory):
-    # Different geometry seed and sampler seeds: renders the correction never saw.
-    geo = training_geometry([WATER], TEST_ELEVATIONS, 1, seed=7)
-    for k, g in enumerate(geo):
-        g["seed"] = 5 * TRAIN_SEED_OFFSET + k
-    paths = render_training_frames(tmp_path_factory.mktemp("test"), geo, size=SIZE, spp=SPP)
-    return fit_training_frames(paths)
+def run(tmp_path_factory, ckpt):
+    root = tmp_path_factory.mktemp("eval")
+    kw = dict(sites=SITES, days=3, config=CONFIG, estimators=ESTIMATORS, checkpoint=ckpt, cache=root / "cache",
+              out=root / "results" / "cross-site", command="polargeo evaluate --protocol cross-site (test)")
+    path = evaluate("cross-site", **kw)
+    return path, kw
 
 
-def test_training_geometry_is_seeded_and_apart_from_sequence_seeds():
-    a = training_geometry(["clear", "turbid"], (10.0, 20.0), 2)
-    b = training_geometry(["clear", "turbid"], (10.0, 20.0), 2)
-    assert a == b
-    assert len(a) == 8 and len({g["name"] for g in a}) == 8
-    # Sequences use sampler seeds 0..n_frames-1; training frames never do.
-    assert min(g["seed"] for g in a) >= TRAIN_SEED_OFFSET
-    assert np.ptp([g["heading_deg"] for g in a]) > 30.0
+def test_report_aggregates_match_its_rows(run):
+    path, _ = run
+    rep = read_report(path)                      # raises if the stored aggregates differ from the rows'
+    rows = rep["rows"]
+    assert rep["aggregates"] == aggregate(rows)
+    # Independently: the analytic median per site from the rows themselves.
+    for site in SITES:
+        err = [r["error_km"] for r in rows if r["site"] == site and r["estimator"] == "analytic"
+               and r["error_km"] is not None]
+        s = rep["aggregates"]["by_site"][site]["analytic"]
+        assert s["n"] == 3
+        assert s["median_km"] == (None if not err else pytest.approx(float(np.median(err)), abs=1e-3))
+    assert rep["aggregates"]["partial_arc"]["analytic"]["n"] == 2          # the third day of each site
+    assert rep["git"]["commit"] is None or len(rep["git"]["commit"]) == 40
+    assert rep["versions"]["mitsuba"] and rep["seeds"]["eval_seed"] == CONFIG.seed
 
 
-def test_correction_reduces_bias_on_held_out_renders(trained, held_out):
-    corr, pairs, _ = trained
-    assert pairs["used"].all()
-    u = held_out["used"]
-    assert u.sum() >= 4
-    et, ef = held_out["true"][u], held_out["fitted"][u]
-    before = np.mean(np.abs(ef - et))
-    after = np.mean(np.abs(corr.apply(ef, water=WATER)[0] - et))
-    # Multiple scattering biases the analytic fit low by degrees at mid elevation (issue 5).
-    assert np.mean(ef - et) < -0.5
-    assert after < 0.6 * before, (before, after)
+def test_learned_rows_only_where_the_checkpoint_excludes_the_site(run, ckpt):
+    path, _ = run
+    rep = read_report(path)
+    assert checkpoint_excluded_sites(ckpt) == {"lake_ohrid"}
+    learned = [r for r in rep["rows"] if r["estimator"] in ("learned", "learned_curve")]
+    assert learned and {r["site"] for r in learned} == {"lake_ohrid"}
+    assert all(r["status"] == "ok" and r["lat_est"] is not None for r in learned if r["estimator"] == "learned")
+    notes = {(x["estimator"], x["site"]): x["reason"] for x in rep["not_run"]}
+    assert notes[("learned", "rio_ceballos")] == "no checkpoint excluding rio_ceballos"
+    # 3 days x 2 sites x analytic + 3 days x 1 site x 2 learned estimators.
+    assert len(rep["rows"]) == 6 + 6
 
 
-def test_training_renders_are_cached(trained):
-    _, _, work = trained
-    before = {p: p.stat().st_mtime_ns for p in work.glob("*/*.exr")}
-    geo = training_geometry([WATER], TRAIN_ELEVATIONS, 1)
-    render_training_frames(work, geo, size=SIZE, spp=SPP)     # resumes: nothing re-rendered
-    assert {p: p.stat().st_mtime_ns for p in work.glob("*/*.exr")} == before
+def test_report_folder_has_figures_and_markdown(run):
+    path, _ = run
+    folder = path.parent
+    for name in ("map_lake_ohrid.png", "map_rio_ceballos.png", "errors.png", "report.md"):
+        assert (folder / name).stat().st_size > 1000, name
+    md = (folder / "report.md").read_text()
+    assert "polargeo evaluate --protocol cross-site (test)" in md and "![map_lake_ohrid](map_lake_ohrid.png)" in md
 
 
-def test_provenance_records_the_renders(trained):
-    corr, _, _ = trained
-    p = corr.provenance
-    assert p["renderer"]["spp"] == SPP and p["renderer"]["max_depth"] > 2 and p["renderer"]["sky"] == "rayleigh"
-    assert p["elevations_deg"] == list(TRAIN_ELEVATIONS)
-    assert p["versions"]["mitsuba"]
-    assert len(p["pairs"]["true_deg"]) == len(TRAIN_ELEVATIONS)
+def test_rerun_resumes_from_the_cache(run):
+    path, kw = run
+    before = json.loads(path.read_text())["rows"]
+    frames = sorted((kw["cache"]).rglob("*.exr"))
+    stamps = [f.stat().st_mtime_ns for f in frames]
+    evaluate("cross-site", **kw)
+    after = json.loads(path.read_text())["rows"]
+    assert [f.stat().st_mtime_ns for f in frames] == stamps              # nothing re-rendered
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert strip(after) == strip(before)
 
 
-def test_shipped_correction_loads_and_applies():
-    corr = MismatchCorrection.load(SHIPPED_CORRECTION)
-    assert SHIPPED_CORRECTION.stat().st_size < 50_000
-    p = corr.provenance
-    assert p["renderer"]["size"] == 64 and p["renderer"]["spp"] == 64 and p["renderer"]["max_depth"] > 2
-    assert set(corr.per_water) == {"clear", "coastal", "turbid"}
-    e = np.array([10.0, 30.0, 60.0, np.nan])
-    out, sig = corr.apply(e, np.full(4, 0.5), water="coastal")
-    assert np.isnan(out[-1]) and np.all(np.isfinite(out[:3])) and np.all(sig[:3] >= 0.5)
-    # Measured (docs/evaluation.md): coastal fits ~7-11° low at true 20°-40°, so fitted 30° corrects upward.
-    assert out[1] > 33.0
-    assert np.all(np.diff(out[:3]) > 0)        # monotone
+def test_estimators_never_read_the_truth(run, ckpt, tmp_path):
+    """Plant a wrong truth block and wrong truth header attributes: no estimate may change."""
+    _, kw = run
+    spec = cross_site_specs(["lake_ohrid"], 3)[0]
+    src = spec.folder(kw["cache"], CONFIG)
+    dst = tmp_path / "seq"
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("estimate_*.json"))
+    meta = json.loads((dst / "sequence.json").read_text())
+    meta["truth"] = {"lat": -70.0, "lon": 100.0, "water": "turbid", "world": {}}
+    (dst / "sequence.json").write_text(json.dumps(meta))
+    for f in sorted(dst.glob("frames/*.exr")):
+        fr = read_frame(f)
+        attrs = {**fr.attrs, "sun_elevation_deg": 5.0, "sun_azimuth_deg": 1.0, "heading_deg": 77.0,
+                 "lat": -70.0, "lon": 100.0, "water": "turbid"}
+        write_frame(f, fr.stokes, attrs, mask=fr.mask)
+    for name in ("analytic", "learned"):
+        a, b = run_estimator(name, src, ckpt), run_estimator(name, dst, ckpt)
+        assert a.status == b.status
+        if a.status == "ok":
+            assert (a.lat, a.lon) == pytest.approx((b.lat, b.lon), abs=1e-9)
 
 
-def test_lowo_refit_excludes_the_held_out_water():
-    from inversion.mismatch import fit_mismatch_correction
-
-    corr = MismatchCorrection.load(SHIPPED_CORRECTION)
-    pp = corr.provenance["pairs"]
-    f = np.array([np.nan if v is None else v for v in pp["fitted_deg"]])
-    ok = np.isfinite(f)
-    lowo = fit_mismatch_correction(np.asarray(pp["true_deg"])[ok], f[ok], np.asarray(pp["water"])[ok],
-                                   exclude=["coastal"], per_water=False)
-    assert lowo.provenance["excluded"] == ["coastal"] and "coastal" not in lowo.provenance["waters"]
+def _cli(argv, capsys):
+    with pytest.raises(SystemExit) as ex:
+        cli.main(argv)
+    return ex.value.code, capsys.readouterr().err.strip()
 
 
-@pytest.mark.parametrize("args", [
-    ("correction", "fit", "--out", "/nonexistent-polargeo-dir/c.json"),       # unwritable output
-    ("evaluate", "--correction", "/nonexistent-polargeo-dir/c.json"),          # missing correction file
-    ("evaluate", "--site", "atlantis"),                                        # unknown site
+@pytest.mark.parametrize("argv, message", [
+    (["--protocol", "cross-site", "--sites", "atlantis"], "--sites: unknown site"),
+    (["--protocol", "everywhere"], "--protocol: unknown protocol 'everywhere'"),
+    (["--protocol", "worlds", "--sites", "kona"], "--sites: the worlds protocol runs at its reserved places"),
+    (["--protocol", "worlds", "--variants", "underwater_volcano"], "--variants: unknown world variant"),
+    (["--protocol", "cross-site", "--sites", "kona", "--estimators", "learned", "--checkpoint",
+      "/nonexistent-polargeo/ck.safetensors"], "--checkpoint: /nonexistent-polargeo/ck.safetensors does not exist"),
+    (["--protocol", "cross-site", "--sites", "kona", "--estimators", "oracle"], "--estimators: unknown estimator"),
 ])
-def test_cli_bad_input_is_one_line_exit_2(args, tmp_path):
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
+def test_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path):
+    code, err = _cli(["evaluate", *argv, "--cache", str(tmp_path / "c"), "--out", str(tmp_path / "r")], capsys)
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith(f"polargeo: error: {message}"), err
+    assert not (tmp_path / "c").exists()                                   # nothing rendered
 
-    exe = Path(sys.executable).with_name("polargeo")
-    if "evaluate" in args:
-        args = (*args, "--out", str(tmp_path))
-    p = subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=300,
-                       env={**os.environ, "JAX_PLATFORMS": "cpu"})
-    assert p.returncode == 2, p.stderr
-    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+def test_missing_library_for_training_is_one_line(ckpt, capsys, tmp_path):
+    code, err = _cli(["evaluate", "--protocol", "cross-site", "--sites", "kona", "--estimators", "learned",
+                      "--checkpoint", str(ckpt), "--train-missing", "--cache", str(tmp_path / "c")], capsys)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert err.startswith("polargeo: error: --library: training a model without a test site needs the site libraries")
+    code, err = _cli(["evaluate", "--protocol", "cross-site", "--sites", "kona", "--estimators", "learned",
+                      "--checkpoint", str(ckpt), "--train-missing", "--library", str(tmp_path / "none.h5"),
+                      "--cache", str(tmp_path / "c")], capsys)
+    assert code == 2 and err.startswith(f"polargeo: error: --library: {tmp_path / 'none.h5'} does not exist")
+
+
+def test_a_protocol_with_no_renderable_sequence_is_an_error(monkeypatch, tmp_path):
+    import polargeo.evaluate as ev
+
+    monkeypatch.setattr(ev, "unrendered_fields", lambda spec: ["sky_dolp_max"])
+    with pytest.raises(InputError, match="worlds: no test sequence can be rendered"):
+        ev.evaluate("worlds", variants=["sky_dolp_0.5"], config=CONFIG, cache=tmp_path / "c", out=tmp_path / "r")
+    assert not (tmp_path / "c").exists()

@@ -1,4 +1,4 @@
-"""The equidistant fisheye mapping of DESIGN.md."""
+"""The equidistant fisheye mapping of docs/design.md."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from physics.fisheye import (FisheyeCamera, azimuth_from_image_phi, image_phi_fr
 
 
 def test_default_camera_matches_the_sequence_json_example():
-    # DESIGN.md's example camera block: 64 px, cx = cy = 31.5, radius 32, fov 185°.
+    # docs/design.md's example camera block: 64 px, cx = cy = 31.5, radius 32, fov 185°.
     c = FisheyeCamera.square(64)
     assert (c.cx, c.cy, c.radius_px, c.fov_deg) == (31.5, 31.5, 32.0, 185.0)
     assert FisheyeCamera.from_dict(c.to_dict()) == c
@@ -30,7 +30,7 @@ def test_equidistant_radius_and_image_axes():
 
 
 def test_heading_convention_upward_image_is_a_mirrored_map():
-    # DESIGN.md: image-up shows azimuth h; image right shows h − 90° (West when up is North).
+    # docs/design.md: image-up shows azimuth h; image right shows h − 90° (West when up is North).
     assert image_phi_from_azimuth(0.0, 0.0) == 90.0        # North at image up
     assert image_phi_from_azimuth(270.0, 0.0) % 360 == 0.0  # West at image right (+x)
     assert float(azimuth_from_image_phi(0.0, 0.0)) == 270.0

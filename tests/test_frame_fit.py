@@ -2,7 +2,7 @@
 
 Frames are synthesized with the same analytic model (physics/single_scattering.py),
 so a noise-free fit must return the truth; noise is the camera's shot noise
-(inversion/_noise.py: Poisson analyzer counts, σ_AoP = 1/(2·DoLP·√S0)).
+(physics/noise.py: Poisson analyzer counts, σ_AoP = 1/(2·DoLP·√S0)).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from inversion._noise import add_shot_noise, aop_shot_noise_sigma_deg
+from physics import add_shot_noise, aop_shot_noise_sigma_deg
 from inversion.frame_fit import bin_frames, central_difference_jvp, fit_frames, usable_pixels
 from physics.fisheye import FisheyeCamera
 from physics.single_scattering import single_scattering_stokes
@@ -29,7 +29,7 @@ def heading_error(a, b):
 
 
 def test_noise_free_frames_give_elevation_and_heading_to_0_05_deg():
-    """Must show: ≤ 0.05° over elevations 10°–80° and all headings (8 x 6 frames, headings offset per row)."""
+    """≤ 0.05° over elevations 10°–80° and all headings (8 x 6 frames, headings offset per row)."""
     e = np.repeat(np.linspace(10.0, 80.0, 8), 6)
     h = (np.tile(np.arange(6) * 60.0, 8) + np.repeat(np.arange(8) * 7.3, 6)) % 360.0
     fit = fit_frames(frames(e, h), CAM)
@@ -148,7 +148,7 @@ def test_central_difference_jacobian_matches_autodiff():
 
 
 def test_binning_keeps_the_rays():
-    """A binned camera's pixel centres see the rays of the original block centres (DESIGN.md fisheye)."""
+    """A binned camera's pixel centres see the rays of the original block centres (docs/design.md fisheye)."""
     from physics.fisheye import pixel_polar
 
     S = frames([50.0], [0.0])

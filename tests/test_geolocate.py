@@ -61,7 +61,7 @@ def random_cases(rng, m):
 
 
 def test_noise_free_curves_give_the_place_to_1_km():
-    """≥ 200 random places and days: the exact model is recovered (Must show: ≤ 1 km)."""
+    """≥ 200 random places and days: the exact model is recovered (to ≤ 1 km)."""
     rng = np.random.default_rng(20251220)
     lats, lons, days = random_cases(rng, 200)
     assert (lats > 0).any() and (lats < 0).any() and (np.abs(lats) < 23.44).sum() > 30
@@ -75,7 +75,7 @@ def test_noise_free_curves_give_the_place_to_1_km():
 
 def test_curves_from_astropy_give_the_place_to_1_km():
     """Curves from the Astropy reference (independent of the fast path) still land within 1 km."""
-    from physics.ephemeris import sun_position_astropy
+    from physics import sun_position_astropy
 
     for lat, lon, day in [(24.66, -81.45, "2025-12-20"), (-31.2, -64.3, "2026-01-15"), (41.1, 20.8, "2031-07-04")]:
         utc, elev = day_samples(lat, lon, day, position=sun_position_astropy)

@@ -1,4 +1,4 @@
-"""Raw polarization mosaics → Stokes frames → sequence folders (render/ingest.py).
+"""Raw polarization mosaics → Stokes frames → sequence folders (camera/).
 
 No real camera data ships: every mosaic here is synthesised from a known
 polarization field (Malus' law per pixel analyzer) or from the analytic
@@ -13,12 +13,12 @@ import pytest
 
 from physics.fisheye import FisheyeCamera
 from physics.stokes import IMX250MZR_LAYOUT, analyzers_from_stokes, aop_deg, dolp
-from render.frame_io import read_frame, read_sequence
-from render.calibration import FisheyeCalibration
-from render.ingest import (IngestOptions, RawFrame, analyzers_bilinear, box_integrals, downsample_stokes,
-                           find_raw_frames, frame_timestamps, ingest, ingest_frame, parse_utc_offset,
-                           read_image, sensor_bit_depth, split_mosaic,
-                           timestamp_from_name, timestamps_from_csv)
+from formats import read_frame, read_sequence
+from camera import FisheyeCalibration
+from camera import (IngestOptions, RawFrame, analyzers_bilinear, box_integrals, downsample_stokes,
+                    find_raw_frames, frame_timestamps, ingest, ingest_frame, parse_utc_offset, read_image,
+                    sensor_bit_depth, timestamp_from_name, timestamps_from_csv)
+from physics.stokes import split_mosaic
 
 
 # ---------------------------------------------------------------------------
@@ -146,7 +146,7 @@ def test_ingested_frame_matches_the_polanalyser_pipeline(tmp_path, demosaic, tol
 
 
 # ---------------------------------------------------------------------------
-# the polarizer sign test (DESIGN.md convention)
+# the polarizer sign test (docs/design.md convention)
 
 
 def polarizer_mosaic(theta_deg, h=128, w=160, layout=IMX250MZR_LAYOUT, unpolarized=0.2):
@@ -156,7 +156,7 @@ def polarizer_mosaic(theta_deg, h=128, w=160, layout=IMX250MZR_LAYOUT, unpolariz
     The polarizer's transmission axis at θ counter-clockwise from +x (right)
     toward +y (up = −row) is e = (cos θ, −sin θ). The sensor's analyzer
     labelled a° is assumed to have its axis at a° counter-clockwise as
-    displayed (render/ingest.py docstring): u = (cos a, −sin a). Malus' law:
+    displayed (camera.ingest docstring): u = (cos a, −sin a). Malus' law:
     I = I_pol·(e·u)² + I_unpol/2 (Hecht, Optics, 5th ed., §8.2).
     The sheet fills the view (no edge inside the image circle).
     """
@@ -443,7 +443,7 @@ def test_ingest_writes_a_sequence_that_read_sequence_accepts(tmp_path):
     assert meta["ingest"]["circle"]["source"] == "estimated"
     # The estimated circle of the drawn disc (centre 80.3, 63.6, radius 56 raw px).
     np.testing.assert_allclose(rep.circle_raw, (80.3, 63.6, 56.0), atol=0.3)
-    from render.calibration import read_calibration
+    from camera import read_calibration
 
     assert read_calibration(tmp_path / "cal.toml").radius_px == pytest.approx(rep.circle_raw[2])
     assert sorted(os.listdir(tmp_path)) == ["cal.toml", "raw", "seq"]  # no temporaries left
@@ -546,7 +546,7 @@ def _ingest_day(tmp_path, utc, elevations, headings, seed=11):
     """Raw PNG mosaics + times.csv for a day, ingested; and the 'original' 64x64 analytic sequence."""
     from physics.single_scattering import single_scattering_stokes
     from physics.utc import format_utc
-    from render.frame_io import write_sequence
+    from formats import write_sequence
 
     rng = np.random.default_rng(seed)
     raw_dir = tmp_path / "raw"
@@ -581,8 +581,8 @@ def test_round_trip_sun_elevation_through_the_frame_fit(tmp_path):
         fit = fit_frames(stokes, seq.camera, masks)
         assert not fit.no_signal.any(), fit.reasons
         got[name] = fit.elevation_deg
-    # The analytic model fitted to its own frames recovers elevation to ≤ 0.05° (issue 5); through a
-    # noisy 12-bit mosaic and back (AoP RMS ≈ 0.2°, above) the fit must stay within 0.3° of the
+    # The analytic model fitted to its own frames recovers elevation to ≤ 0.05° (tests/test_frame_fit.py);
+    # through a noisy 12-bit mosaic and back (AoP RMS ≈ 0.2°, above) the fit must stay within 0.3° of the
     # truth and of the original (measured: ≤ 0.15°).
     np.testing.assert_allclose(got["original"], elev, atol=0.05)
     np.testing.assert_allclose(got["ingested"], elev, atol=0.3)
@@ -595,7 +595,7 @@ def test_ingested_day_locates_as_well_as_the_original(tmp_path):
     from physics.geodesy import geodesic_distance_km
     from physics.utc import parse_utc
 
-    lat, lon = 24.66, -81.45  # Florida Keys (DESIGN.md's example truth)
+    lat, lon = 24.66, -81.45  # Florida Keys (docs/design.md's example truth)
     utc = parse_utc([f"2025-12-20T{12 + i // 2:02d}:{30 * (i % 2):02d}:00Z" for i in range(16)])
     elev, az = (np.asarray(x) for x in sun_position(utc, lat, lon))
     keep = elev > 5.0
@@ -610,7 +610,11 @@ def test_ingested_day_locates_as_well_as_the_original(tmp_path):
         props = doc.get("properties", doc)
         est[name] = (float(props["lat"]), float(props["lon"]))
     err = {k: float(geodesic_distance_km(v[0], v[1], lat, lon)) for k, v in est.items()}
-    # Margin: the ingested day may locate at most 50 km worse than the original (≈ 0.3° of
-    # elevation bias, DESIGN.md: 1° ≈ 150 km), and the two estimates lie within 50 km.
+    # Against the truth: the frame fit recovers elevation to ≤ 0.05° on the original frames and
+    # ≤ 0.3° after ingest (test above); at 1° ≈ 150 km (docs/design.md) that bounds the
+    # errors by ~8 km and ~45 km; with margin for the geometry of 12-odd frames: 25 km, 75 km.
+    assert err["original"] < 25.0, err
+    assert err["ingested"] < 75.0, err
+    # And relative: the ingested day locates at most 50 km worse, the two estimates within 50 km.
     assert err["ingested"] <= err["original"] + 50.0, err
     assert float(geodesic_distance_km(*est["ingested"], *est["original"])) < 50.0, (est, err)

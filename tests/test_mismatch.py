@@ -1,7 +1,7 @@
 """The model-mismatch correction (inversion/mismatch.py).
 
 All pairs here are SYNTHETIC, with a known bias b(e) = −a·cos²(e) per water
-(amplitudes chosen like DESIGN.md's measured multiple-scattering bias: a few
+(amplitudes chosen like docs/design.md's measured multiple-scattering bias: a few
 degrees at low sun, under one degree near 75°). The real correction is fitted
 on Mitsuba renders of the training waters by the lead once the renderer lands.
 """
@@ -16,6 +16,8 @@ import pytest
 from inversion.geolocate import geolocate
 from inversion.mismatch import (FORMAT, Curve, MismatchCorrection, fit_mismatch_correction,
                                 identity_correction)
+from polargeo.correction_io import load_correction, save_correction
+from scenes import SHIPPED_CORRECTION
 from test_geolocate import day_samples, geodesic_km
 
 AMPLITUDE = {"clear": 1.5, "coastal": 5.0, "turbid": 7.0}   # [°] at the horizon, synthetic
@@ -75,18 +77,18 @@ def test_leave_one_water_out():
 def test_save_load_round_trip(tmp_path):
     et, ef, wa = synthetic_pairs(np.random.default_rng(3))
     corr = fit_mismatch_correction(et, ef, wa)
-    path = corr.save(tmp_path / "mismatch.json")
+    path = save_correction(corr, tmp_path / "mismatch.json")
     assert json.loads(path.read_text())["format"] == FORMAT
-    back = MismatchCorrection.load(path)
+    back = load_correction(path)
     e = np.linspace(5.0, 85.0, 17)
     np.testing.assert_allclose(back.apply(e)[0], corr.apply(e)[0], rtol=0, atol=1e-12)
     assert back.provenance == corr.provenance
     assert list(tmp_path.iterdir()) == [path]      # no temporary left behind
     (tmp_path / "bad.json").write_text('{"format": "something else"}')
     with pytest.raises(ValueError, match="format"):
-        MismatchCorrection.load(tmp_path / "bad.json")
+        load_correction(tmp_path / "bad.json")
     with pytest.raises(OSError, match="not found"):
-        MismatchCorrection.load(tmp_path / "missing.json")
+        load_correction(tmp_path / "missing.json")
 
 
 def test_identity_and_sigma_propagation():
@@ -154,12 +156,7 @@ def test_nearest_water_by_contrast():
 def test_shipped_correction_stays_in_range_and_monotone_up_to_the_zenith():
     # Regression guard (review finding): a bias held constant above the training domain
     # pushed a fitted 89.5° to 93° with the turbid curve, and the solver rejected it.
-    from pathlib import Path
-
-    from inversion.mismatch import MismatchCorrection
-
-    corr = MismatchCorrection.load(Path(__file__).resolve().parent.parent / "scenes" / "corrections"
-                                   / "mitsuba_default.json")
+    corr = load_correction(SHIPPED_CORRECTION)
     e = np.linspace(0.0, 90.0, 901)
     for water in [None, *sorted(corr.per_water)]:
         out, sig = corr.apply(e, np.full(e.shape, 0.5), water=water)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from physics.stokes import aop_deg, dolp
-from render.frame_io import read_frame, read_sequence
-from render.render_frame import (RenderRequest, render_frame, render_frame_to_file, render_sequence,
-                                 render_stokes, sun_from_time)
+from formats import read_frame, read_sequence
+from render import (RenderRequest, render_frame, render_frame_to_file, render_sequence, render_stokes,
+                    sun_from_time)
 
 REPO = Path(__file__).resolve().parents[1]
 FAST = dict(size=16, spp=4, max_depth=2, sky="none")
@@ -23,7 +23,7 @@ def test_frame_file_round_trip(tmp_path):
                                        lon=-81.45, water="coastal", heading_deg=20.0, **FAST)
     fr = read_frame(path)
     assert fr.stokes.shape == (16, 16, 4)
-    # DESIGN.md header attributes
+    # docs/design.md header attributes
     for key in ("utc", "sun_elevation_deg", "sun_azimuth_deg", "heading_deg", "lat", "lon", "water", "renderer"):
         assert key in fr.attrs
     assert fr.attrs["utc"] == "2025-12-20T15:00:00Z" and fr.attrs["water"] == "coastal"
@@ -183,8 +183,8 @@ def test_missing_llvm_says_how_to_fix_it(tmp_path):
 def test_resume_keeps_only_frames_rendered_for_the_same_request(tmp_path):
     # Review finding: resume used to keep any readable frame, so a rerun with another water
     # (or site, size, spp) silently mixed old frames into the new sequence.
-    from render.frame_io import read_frame, read_sequence
-    from render.render_frame import render_sequence
+    from formats import read_frame, read_sequence
+    from render import render_sequence
 
     kw = dict(lat=41.1, lon=20.8, day="2025-07-26", n_frames=3, size=16, spp=4)
     render_sequence(tmp_path / "s", water="clear", **kw)

@@ -17,7 +17,7 @@ from physics.fisheye import FisheyeCamera, azimuth_from_image_phi, pixel_polar  
 from physics.fresnel import transmission_mueller  # noqa: E402
 from physics.stokes import rotate_stokes  # noqa: E402
 from render.plugins import _mueller  # noqa: E402
-from render.plugins.fresnel_sun import refracted_sun  # noqa: E402
+from physics import refracted_sun  # noqa: E402
 
 MU = np.linspace(-1.0, 1.0, 41)
 
@@ -223,7 +223,7 @@ def test_sensor_rays_follow_pixel_polar(heading):
 
 
 def test_image_axes_at_the_centre_are_west_and_north_for_heading_zero():
-    # DESIGN.md: image-up is the heading's azimuth (North), image right is h − 90° (West).
+    # docs/design.md: image-up is the heading's azimuth (North), image right is h − 90° (West).
     sensor = _sensor(heading=0.0)
     x = _np(sensor.image_x_axis(mi.Vector3f(0.0, 0.0, 1.0))).reshape(3)
     np.testing.assert_allclose(x, [-1.0, 0.0, 0.0], atol=1e-6)
@@ -233,7 +233,7 @@ def test_image_axes_at_the_centre_are_west_and_north_for_heading_zero():
 
 
 def test_image_axis_is_radial_rotated_by_minus_phi():
-    # An E-field along e_θ (radial in the image) has AoP = φ (DESIGN.md).
+    # An E-field along e_θ (radial in the image) has AoP = φ (docs/design.md).
     sensor = _sensor(heading=25.0)
     th, al = math.radians(60.0), math.radians(140.0)
     d = np.array([math.sin(th) * math.sin(al), math.sin(th) * math.cos(al), math.cos(th)])

@@ -1,5 +1,5 @@
 """The renderer against physics: single scattering vs the analytic model, heading, polarizer sign,
-and what multiple scattering does to the pattern (issue 4, "Must show")."""
+and what multiple scattering does to the pattern."""
 
 import math
 
@@ -10,7 +10,7 @@ from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes
 from physics.stokes import aop_deg, dolp
 from render.render_frame import render_frame
-from scenes._load import load_water
+from scenes import load_water
 
 SIZE, SPP = 64, 64
 CAMERA = FisheyeCamera.square(SIZE)
@@ -63,7 +63,7 @@ def test_single_scattering_in_turbid_water_matches_too():
 
 
 def test_heading_rotates_the_image_and_the_aop():
-    # DESIGN.md: φ = 90° + (α − h). Turning the camera by +90° moves every world direction
+    # docs/design.md: φ = 90° + (α − h). Turning the camera by +90° moves every world direction
     # 90° clockwise in the image, and the image axes turn with the camera: AoP' = AoP − 90°,
     # so (S1, S2) → (−S1, −S2).
     a = _single(40.0, 30.0, 0.0, seed=3)
@@ -88,7 +88,7 @@ def test_only_the_relative_heading_matters():
 
 @pytest.mark.parametrize("plate_deg,heading", [(30.0, 0.0), (30.0, 20.0), (-70.0, 45.0), (0.0, 0.0)])
 def test_polarizer_sign_through_the_renderer(plate_deg, heading):
-    # DESIGN.md sign test: a linear polarizer (Mitsuba's `polarizer`, transmission axis along the
+    # docs/design.md sign test: a linear polarizer (Mitsuba's `polarizer`, transmission axis along the
     # plate's local x) rotated by `plate_deg` about +z (counter-clockwise from East seen from
     # above) in front of an unpolarized sky, seen at the image centre. Its transmission axis has
     # azimuth α = 90° − plate_deg, which the image shows at φ = 90° + α − h: AoP = φ (mod 180).
@@ -149,18 +149,19 @@ def test_multiple_scattering_and_turbidity_lower_dolp_but_keep_the_elevation_pat
 
 
 def test_refraction_through_a_tilted_surface_obeys_snell():
-    from render.plugins.fresnel_sun import refracted_sun, surface_normal
+    # Pure geometry (physics), no Mitsuba: runs in any order, with or without a variant set.
+    from physics import N_WATER, refracted_sun, surface_normal
 
     n = surface_normal(12.0, 250.0)
-    sun = refracted_sun(35.0, 100.0, 1.333, n)
+    sun = refracted_sun(35.0, 100.0, N_WATER, n)
     d, s = sun["direction"], sun["to_sun_air"]
     # Snell (Born & Wolf §1.5.1): sin θi = n·sin θt about the tilted normal, all in one plane
     assert math.sin(math.radians(sun["theta_i_deg"])) == pytest.approx(
-        1.333 * math.sin(math.radians(sun["theta_t_deg"])), rel=1e-6)
+        N_WATER * math.sin(math.radians(sun["theta_t_deg"])), rel=1e-6)
     assert abs(np.dot(np.cross(s, n), d)) < 1e-6
     assert sun["theta_i_deg"] == pytest.approx(math.degrees(math.acos(np.dot(s, n))), abs=1e-6)
     with pytest.raises(ValueError, match="behind the tilted surface"):
-        refracted_sun(5.0, 0.0, 1.333, surface_normal(30.0, 180.0))
+        refracted_sun(5.0, 0.0, N_WATER, surface_normal(30.0, 180.0))
     with pytest.raises(ValueError, match="tilt"):
         surface_normal(60.0, 0.0)
 

@@ -4,8 +4,7 @@ import math
 
 import pytest
 
-from scenes._load import (VISIBILITY_CONSTANT, attenuation_from_visibility, list_sites, list_waters,
-                          load_site, load_water)
+from scenes import attenuation_from_visibility, list_sites, list_waters, load_site, load_water
 
 
 def test_the_three_water_types_exist():
@@ -16,7 +15,6 @@ def test_the_three_water_types_exist():
 def test_attenuation_follows_the_visibility_law(name):
     # Zaneveld & Pegau (2003): black-target visibility y = 4.8 / c.
     w = load_water(name)
-    assert VISIBILITY_CONSTANT == 4.8
     assert w.sigma_t_per_m == pytest.approx(4.8 / w.visibility_m)
     assert 0.0 < w.albedo <= 1.0 and -1.0 < w.g < 1.0 and 0.0 <= w.p_max <= 1.0
     # particles' share of scattering: 1 − b_w / b
@@ -24,10 +22,13 @@ def test_attenuation_follows_the_visibility_law(name):
 
 
 def test_visibility_ranges_match_the_paper():
-    # The paper: Lake Ohrid > 10 m, Córdoba ~2 m, turbid sites 0.3–0.9 m.
-    assert load_water("clear").visibility_m > 10.0
-    assert load_water("coastal").visibility_m == pytest.approx(2.0)
-    assert 0.3 <= load_water("turbid").visibility_m <= 0.9
+    # The paper's words per site: Lake Ohrid > 10 m; Río Ceballos near 2 m, Kona and the Keys
+    # 0.3–5 m; Champaign and Tampa Bay 0.3–0.9 m. Every site's water must lie in its range.
+    ranges = {"clear": (10.0, math.inf), "coastal": (1.5, 2.5), "turbid": (0.3, 0.9)}
+    for site in list_sites():
+        water = load_site(site).water
+        lo, hi = ranges[water]
+        assert lo <= load_water(water).visibility_m <= hi, (site, water)
     c = [load_water(n).sigma_t_per_m for n in ("clear", "coastal", "turbid")]
     assert c == sorted(c)
 

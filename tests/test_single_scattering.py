@@ -39,7 +39,7 @@ def _dipole_reference(elev, sun_az, heading, zenith_deg, phi_deg):
     incoherent sum of an s field (power T_s/2) and a p field (T_p/2); a dipole
     re-radiates E − (E·k)k along k = −view (Jackson, Classical Electrodynamics §9.2);
     the field at the pixel is projected on e_θ, e_α and rotated by φ into image axes
-    (DESIGN.md: e_θ → radial, e_α → counter-clockwise tangential).
+    (docs/design.md: e_θ → radial, e_α → counter-clockwise tangential).
     """
     th_t = math.asin(math.cos(math.radians(elev)) / N)
     k_in = -_enu(math.degrees(th_t), sun_az)                       # propagation in water
@@ -81,7 +81,7 @@ def test_model_matches_independent_dipole_reference():
 
 def test_sun_at_zenith_pattern_is_tangential():
     # Sun at zenith: the scattering plane through every pixel is its meridional plane,
-    # E ⟂ plane is along e_α, so AoP = φ + 90° (DESIGN.md: AoP = φ + β with β = 90°).
+    # E ⟂ plane is along e_α, so AoP = φ + 90° (docs/design.md: AoP = φ + β with β = 90°).
     zen, phi, inside = (np.asarray(a) for a in pixel_polar(CAM))
     aop, dlp = (np.asarray(a) for a in single_scattering_aop_dolp(90.0, 37.0, CAM))
     ok = inside & (zen > 1.0)
@@ -127,7 +127,7 @@ def test_aop_perpendicular_to_scattering_plane_at_90_degrees(elev, heading):
 
 
 def test_refracted_sun_lands_where_the_fisheye_puts_it():
-    # Zenith angle asin(cos e / n) (Snell), image polar angle φ = 90° + heading (DESIGN.md).
+    # Zenith angle asin(cos e / n) (Snell), image polar angle φ = 90° + heading (docs/design.md).
     for elev, heading in [(10.0, 0.0), (45.0, 90.0), (70.0, -135.0)]:
         s = np.asarray(refracted_sun_direction(elev, heading, N))
         assert np.degrees(np.arccos(s[2])) == pytest.approx(

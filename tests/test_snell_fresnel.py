@@ -72,18 +72,20 @@ def test_refract_total_internal_reflection_gives_zero_vector():
 
 def test_normal_incidence_transmittance():
     # T(0) = 1 − ((n−1)/(n+1))² (Hecht, Optics §4.6.2, eq. for R at normal incidence):
-    # 0.979627 for n = 1.333 (issue 2 quotes it rounded as 0.97965).
-    expected = 1.0 - ((N - 1) / (N + 1)) ** 2
-    assert expected == pytest.approx(0.979627, abs=1e-6)
+    # 0.979627 for n = 1.333.
     t_s, t_p = fresnel_transmittance(0.0, 1.0, N)
-    assert float(t_s) == pytest.approx(expected, abs=1e-12)
-    assert float(t_p) == pytest.approx(expected, abs=1e-12)
+    for t in (t_s, t_p):
+        assert float(t) == pytest.approx(1.0 - ((N - 1) / (N + 1)) ** 2, abs=1e-12)
+        assert float(t) == pytest.approx(0.979627, abs=1e-6)
 
 
 def test_brewster_angle_zeroes_r_p():
     # Brewster: tan θB = n2/n1, r_p = 0 (Born & Wolf §1.5.3); 53.12° for n = 1.333.
     theta_b = math.degrees(math.atan(N))
-    assert theta_b == pytest.approx(53.12, abs=0.005)
+    # The zero of the code's r_p, found by scanning, is Brewster's angle.
+    scan = np.linspace(50.0, 56.0, 60001)
+    zero = scan[np.argmin(np.abs(np.asarray(fresnel_amplitudes(scan, 1.0, N)[1])))]
+    assert zero == pytest.approx(theta_b, abs=2e-4) and zero == pytest.approx(53.12, abs=0.005)
     r_s, r_p, _, _ = fresnel_amplitudes(theta_b, 1.0, N)
     assert abs(complex(r_p)) < 1e-12
     assert abs(complex(r_s)) > 0.25

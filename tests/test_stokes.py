@@ -23,7 +23,7 @@ def _polarized(aop, dop=1.0, s0=1.0):
 
 
 def test_aop_range_and_values():
-    # AoP = ½ atan2(S2, S1) in (−90°, 90°] (DESIGN.md conventions).
+    # AoP = ½ atan2(S2, S1) in (−90°, 90°] (docs/design.md conventions).
     S = np.array([[1, 1, 0], [1, 0, 1], [1, -1, 0], [1, 0, -1], [1, -1, -1e-300]])
     np.testing.assert_allclose(np.asarray(aop_deg(S)), [0, 45, 90, -45, -90], atol=1e-9)
     a = RNG.uniform(-89.99, 90, size=1000)
@@ -97,7 +97,7 @@ def _analyzer_axis_pixels(a_deg):
 def test_polarizer_sign_end_to_end_through_the_mosaic():
     # A polarizer whose E-field points toward the upper right of the displayed image
     # (one pixel right, one pixel up = row − 1) must read AoP = +45°, counter-clockwise
-    # from +x as displayed (DESIGN.md). Intensities follow Malus' law |E·A|² with each
+    # from +x as displayed (docs/design.md). Intensities follow Malus' law |E·A|² with each
     # analyzer axis drawn in pixel coordinates, tiled as the IMX250MZR super-pixel
     # [[90, 45], [135, 0]] (Sony IMX250MZR data sheet; polanalyser assumes the same).
     for e_pix, expected in [((1.0, -1.0), 45.0), ((1.0, 1.0), -45.0), ((0.0, -1.0), 90.0),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from physics.ephemeris import sun_position_astropy
+from physics import sun_position_astropy
 from physics.trajectory import daylight, elevation_curve, sun_trajectory
 
 _S = np.timedelta64(1, "s")

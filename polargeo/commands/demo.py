@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from polargeo.commands._options import CORRECTION
+
 
 def demo(
     out: str = typer.Option("demo_out", "--out", "-o", help="Output folder."),
@@ -16,24 +18,18 @@ def demo(
     frames: int = typer.Option(64, "--frames", help="Frames over the daylight span."),
     size: int = typer.Option(64, "--size", help="Image size [px]."),
     spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
-    correction: Optional[str] = typer.Option(None, "--correction",
-                                             help="Model-mismatch correction file (default: the shipped one)."),
+    correction: Optional[str] = CORRECTION,
     no_correction: bool = typer.Option(False, "--no-correction", help="Locate without a mismatch correction."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Render a day under water at a paper site (Mitsuba, multiple scattering), then locate it."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
     from polargeo.demo import run_demo
+    from polargeo.report import rich_progress
 
-    console = Console(stderr=True)
-    with Progress(TextColumn("rendering frames"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console, transient=True) as bar:
-        task = bar.add_task("render", total=frames)
-
+    bar, tick = rich_progress("rendering", transient=True, stderr=True)
+    with bar:
         def progress(i: int, n: int, skipped: bool) -> None:
-            bar.update(task, completed=i + 1, total=n)
+            tick("frames", i, n)
 
         r = run_demo(out, site=site, day=day, water=water, n_frames=frames, size=size, spp=spp,
                      correction=None if no_correction else (correction or "shipped"), progress=progress)

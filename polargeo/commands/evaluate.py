@@ -1,8 +1,10 @@
-"""``polargeo evaluate`` and ``polargeo correction fit``: end to end in the Mitsuba world (docs/evaluation.md)."""
+"""``polargeo evaluate`` (the protocols, docs/evaluation.md) and ``polargeo correction fit``."""
 
 from __future__ import annotations
 
 import json
+import shlex
+import sys
 from pathlib import Path
 from typing import List, Optional
 
@@ -12,45 +14,56 @@ correction_app = typer.Typer(help="The model-mismatch correction fitted on Mitsu
                              no_args_is_help=True)
 
 
-def _work(out: Optional[str], sub: str) -> Path:
-    import tempfile
-
-    root = Path(out) if out else Path(tempfile.gettempdir()) / "polargeo-eval"
-    folder = root / sub
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder
+def _names(values: Optional[List[str]]) -> list[str]:
+    """Repeatable and comma-separated: --sites a,b --sites c → [a, b, c]."""
+    return [v.strip() for x in values or () for v in x.split(",") if v.strip()]
 
 
 def evaluate(
-    out: Optional[str] = typer.Option(None, "--out", "-o",
-                                      help="Work folder for the site sequences (default: $TMPDIR/polargeo-eval)."),
-    sites: Optional[List[str]] = typer.Option(None, "--site", help="Site(s) of scenes/sites.toml (default: all six)."),
-    frames: int = typer.Option(64, "--frames", help="Frames per day."),
+    protocol: str = typer.Option(..., "--protocol", help="cross-site, same-site or worlds."),
+    sites: Optional[List[str]] = typer.Option(None, "--sites", help="Test sites (comma-separated or repeated; "
+                                                                   "default: all six)."),
+    out: Optional[str] = typer.Option(None, "--out", "-o", help="Report folder (default results/PROTOCOL)."),
+    days: int = typer.Option(3, "--days", help="Test days per site."),
+    frames: int = typer.Option(32, "--frames", help="Frames per full day (the paper: 64)."),
     size: int = typer.Option(64, "--size", help="Image size in pixels (square)."),
-    spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
-    correction: Optional[str] = typer.Option(None, "--correction",
-                                             help="Correction file (default: scenes/corrections/mitsuba_default.json)."),
-    training: Optional[str] = typer.Option(None, "--training",
-                                           help="Training renders folder, to refit leave-one-water-out curves."),
-    as_json: bool = typer.Option(False, "--json", help="Print JSON rows."),
+    spp: int = typer.Option(32, "--spp", help="Samples per pixel."),
+    estimators: Optional[List[str]] = typer.Option(None, "--estimators",
+                                                   help="Subset of analytic, analytic_cal, robust, learned, "
+                                                        "learned_curve, fused (default: every present one)."),
+    checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Learned model (default: the shipped one)."),
+    variants: Optional[List[str]] = typer.Option(None, "--variants", help="World variants (worlds protocol)."),
+    cache: str = typer.Option("eval_cache", "--cache", help="Rendered test sequences and estimates (resumable)."),
+    train_missing: bool = typer.Option(False, "--train-missing",
+                                       help="Cross-site: train a small model without each site no checkpoint excludes."),
+    library: Optional[List[str]] = typer.Option(None, "--library", help="Site libraries for --train-missing."),
+    train_steps: Optional[int] = typer.Option(None, "--train-steps", help="Steps of each --train-missing model."),
+    no_sensor: bool = typer.Option(False, "--no-sensor", help="Skip the sensor model (noise, bits, saturation)."),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the maps and curves."),
 ) -> None:
-    """Render each site's day, locate it without/with the mismatch correction, print the table."""
-    from polargeo.evaluate import _rich_progress, evaluate_sites, format_table, write_json_atomic
+    """Render the protocol's test sequences, run every estimator, write report.json, report.md and figures."""
+    from polargeo.eval_sequences import RenderConfig
+    from polargeo.evaluate import evaluate as run
+    from polargeo.report import rich_progress
+    from polargeo.results import read_report
 
-    from inversion.mismatch import MismatchCorrection
-    from scenes._load import load_site
-
-    for s in sites or ():
-        load_site(s)                 # bad names fail before the progress bar starts
-    corr = MismatchCorrection.load(correction) if correction else None
-    work = _work(out, "sites")
-    bar, cb = _rich_progress("render")
+    config = RenderConfig(size=size, spp=spp, frames=frames, sensor=not no_sensor)
+    command = shlex.join(["polargeo", *sys.argv[1:]]) if sys.argv and "evaluate" in sys.argv else \
+        f"polargeo evaluate --protocol {protocol}"
+    bar, cb = rich_progress(protocol, stderr=True)
     with bar:
-        rows = evaluate_sites(work, sites=sites or None, n_frames=frames, size=size, spp=spp,
-                              correction=corr, training_dir=training, progress=cb)
-    data = [r.to_dict() for r in rows]
-    write_json_atomic(work / "evaluation.json", data)
-    typer.echo(json.dumps(data) if as_json else format_table(rows))
+        path = run(protocol, sites=_names(sites) or None, out=out, days=days, config=config,
+                   estimators=_names(estimators) or None, checkpoint=checkpoint, variants=_names(variants) or None,
+                   cache=cache, train_missing=train_missing, libraries=_names(library), train_steps=train_steps,
+                   command=command, figures=figures, progress=cb)
+    rep = read_report(path)
+    typer.echo(f"wrote {path} ({len(rep['rows'])} rows)")
+    for name, s in rep["aggregates"]["overall"].items():
+        med = "–" if s["median_km"] is None else f"{s['median_km']:.0f} km"
+        rmse = "–" if s["median_rmse_deg"] is None else f"{s['median_rmse_deg']:.2f}°"
+        typer.echo(f"  {name:14s} median {med:>9s}  RMSE {rmse:>6s}  n={s['n']} (failed {s['n_failed']})")
+    for x in rep["not_run"]:
+        typer.echo(f"  not run: {x['estimator']} at {x['site']}: {x['reason']}")
 
 
 def fit(
@@ -66,13 +79,18 @@ def fit(
     as_json: bool = typer.Option(False, "--json", help="Print the provenance as JSON."),
 ) -> None:
     """Render training frames (multiple scattering + sky) and fit the mismatch correction."""
-    from polargeo.evaluate import _rich_progress, fit_mitsuba_correction
+    import tempfile
+
+    from polargeo.calibration_fit import fit_mitsuba_correction
+    from polargeo.report import rich_progress
     from render.render_frame import check_writable
 
     check_writable(out)
-    bar, cb = _rich_progress("training")
+    folder = Path(work) if work else Path(tempfile.gettempdir()) / "polargeo-eval" / "training"
+    folder.mkdir(parents=True, exist_ok=True)
+    bar, cb = rich_progress("training")
     with bar:
-        corr, _ = fit_mitsuba_correction(out, waters or None, work_dir=_work(work, "training"),
+        corr, _ = fit_mitsuba_correction(out, waters or None, work_dir=folder,
                                          sites_excluded=exclude_site or (), repeats=repeats, size=size,
                                          spp=spp, degree=degree, progress=cb)
     p = {k: v for k, v in corr.provenance.items() if k != "pairs"}

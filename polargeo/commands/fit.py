@@ -10,6 +10,8 @@ from typing import List, Optional
 
 import typer
 
+from polargeo.commands._options import CORRECTION, WATER_CURVE
+
 _COLUMNS = ("utc", "elevation_deg", "sigma_deg", "heading_deg", "used", "agreement", "contrast", "reason")
 
 
@@ -17,9 +19,8 @@ def fit(
     source: List[str] = typer.Argument(..., help="A sequence folder, or one or more frame .exr files."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of CSV."),
     out: Optional[str] = typer.Option(None, "--out", "-o", help="Also write the CSV (or JSON with --json) here."),
-    correction: Optional[str] = typer.Option(None, "--correction",
-                                             help="Model-mismatch correction file (inversion/mismatch JSON)."),
-    water: Optional[str] = typer.Option(None, "--water", help="Use this water's curve of the correction; auto: the nearest in DoLP contrast."),
+    correction: Optional[str] = CORRECTION,
+    water: Optional[str] = WATER_CURVE,
     fov: float = typer.Option(185.0, "--fov", help="Fisheye field of view [°] for frame files."),
     sigma_floor: float = typer.Option(0.5, "--sigma-floor", help="Added in quadrature to each sigma [°]."),
     train_correction: Optional[str] = typer.Option(
@@ -62,9 +63,9 @@ def fit(
         text = buf.getvalue()
     typer.echo(text, nl=False)
     if out:
-        from render.frame_io import write_text_atomic
+        from formats import write_text
 
-        write_text_atomic(out, text)
+        write_text(out, text)
 
 
 def _train(paths, out, exclude, degree, fov, as_json):

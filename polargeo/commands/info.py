@@ -11,15 +11,9 @@ import typer
 
 def info(as_json: bool = typer.Option(False, "--json", help="Print JSON.")) -> None:
     """Print versions of polargeo and its numerical stack, and the LLVM used by Mitsuba."""
-    import importlib.metadata as md
+    from polargeo.report import package_versions
 
-    pkgs = ["polargeo", "numpy", "jax", "optimistix", "mitsuba", "drjit", "astropy", "torch"]
-    out = {"python": platform.python_version()}
-    for p in pkgs:
-        try:
-            out[p] = md.version(p)
-        except md.PackageNotFoundError:
-            out[p] = None
+    out = {"python": platform.python_version(), **package_versions()}
     out["DRJIT_LIBLLVM_PATH"] = os.environ.get("DRJIT_LIBLLVM_PATH")
     if as_json:
         typer.echo(json.dumps(out))

@@ -1,4 +1,4 @@
-"""``polargeo ingest``: raw polarization camera frames → a sequence folder (DESIGN.md)."""
+"""``polargeo ingest``: raw polarization camera frames → a sequence folder (docs/design.md)."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def ingest(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     """Turn raw polarization-camera frames (Sony IMX250MZR mosaics) into a sequence folder."""
-    from render.ingest import IngestOptions, ingest as run_ingest
+    from camera import IngestOptions, ingest as run_ingest
 
     if bit_depth not in ("auto", "8", "12", "16"):
         raise ValueError(f"--bit-depth {bit_depth!r}: use auto, 8, 12 or 16")

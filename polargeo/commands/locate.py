@@ -1,4 +1,4 @@
-"""``polargeo locate``: where was this sequence recorded? (GeoJSON, DESIGN.md)."""
+"""``polargeo locate``: where was this sequence recorded? (GeoJSON, docs/design.md)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import json
 from typing import Optional
 
 import typer
+
+from polargeo.commands._options import CORRECTION, WATER_CURVE
 
 
 def _region(text: Optional[str]):
@@ -25,9 +27,8 @@ def locate(
     method: str = typer.Option("analytic", "--method", help="Elevation estimator: analytic."),
     as_json: bool = typer.Option(False, "--json", help="Print the GeoJSON Feature."),
     out: Optional[str] = typer.Option(None, "--out", "-o", help="Write the GeoJSON estimate here (atomically)."),
-    correction: Optional[str] = typer.Option(None, "--correction",
-                                             help="Model-mismatch correction file (inversion/mismatch JSON)."),
-    water: Optional[str] = typer.Option(None, "--water", help="Use this water's curve of the correction; auto: the nearest in DoLP contrast."),
+    correction: Optional[str] = CORRECTION,
+    water: Optional[str] = WATER_CURVE,
     bias_model: str = typer.Option("none", "--bias-model",
                                    help="none, or cot: the solver absorbs a β·cot(elevation) bias."),
     region: Optional[str] = typer.Option(None, "--region", help="Prior box lat_min,lat_max,lon_min,lon_max [°]."),

@@ -49,7 +49,7 @@ def render(
     (or --site/--utc) through the ephemeris.
     """
     from render.render_frame import render_frame_to_file
-    from scenes._load import load_site
+    from scenes import load_site
 
     s = load_site(site) if site else None
     if s is not None:
@@ -80,7 +80,7 @@ def render(
     else:
         raise ValueError("say where the sun is: --elevation (and --azimuth), or --lat --lon --utc")
     if preview:
-        from render.frame_io import read_frame
+        from formats import read_frame
         from render.preview import save_preview
 
         save_preview(preview, read_frame(path).stokes,
@@ -94,18 +94,15 @@ def render(
 
 
 def _render_sequence(out, lat, lon, day, frames, resume, as_json, common) -> None:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from render.render_frame import render_sequence
+    from polargeo.report import rich_progress
+    from render import render_sequence
 
     stats = {"rendered": 0, "skipped": 0}
-    with Progress(TextColumn("rendering"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  transient=as_json, disable=as_json) as bar:
-        task = bar.add_task("frames", total=None)
-
+    bar, tick = rich_progress("rendering", transient=as_json, disable=as_json)
+    with bar:
         def progress(i, n, skipped):
             stats["skipped" if skipped else "rendered"] += 1
-            bar.update(task, total=n, completed=i + 1)
+            tick("frames", i, n)
 
         path = render_sequence(out, lat=lat, lon=lon, day=day, n_frames=frames, resume=resume,
                                progress=progress, **common)

@@ -37,3 +37,5 @@ def register_all() -> None:
         if _registered_for:  # a different variant: rebuild the classes on its base classes
             importlib.reload(module)
     _registered_for.append(variant)
+
+__all__ = ["register_all"]

@@ -8,7 +8,7 @@ Mueller matrices of a scattering event are written in the *scattering-plane
 basis* of B&H: first Stokes axis e_∥ in the scattering plane, second
 e_⊥ = k × e_∥ (so S1 = I_∥ − I_⊥, Rayleigh light has S1 < 0). Mitsuba's phase
 functions must hand back the matrix in its implicit world-space bases
-``mi.mueller.stokes_basis(k)`` (DESIGN.md: no to-world conversion is applied
+``mi.mueller.stokes_basis(k)`` (docs/design.md: no to-world conversion is applied
 to phase functions), which :func:`scattering_to_world` does.
 
 Direction conventions inside Mitsuba's phase functions: ``mei.wi`` points back

@@ -1,6 +1,6 @@
 """``fisheye``: an upward-looking equidistant fisheye sensor (Mitsuba plugin).
 
-The mapping is exactly :func:`physics.fisheye.pixel_polar` (DESIGN.md,
+The mapping is exactly :func:`physics.fisheye.pixel_polar` (docs/design.md,
 "Conventions"): a film position (col, row) relative to the optical centre
 ``(cx, cy)`` has image coordinates ``x = col − cx``, ``y = −(row − cy)``,
 radius ``r = f·θ`` with ``f = radius_px/(fov/2)`` (θ the in-water zenith

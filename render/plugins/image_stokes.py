@@ -5,7 +5,7 @@ nested integrator returns a Mueller matrix whose first column is the Stokes
 vector of the light reaching the sensor, expressed in Mitsuba's implicit
 basis ``mi.mueller.stokes_basis(w)`` of its propagation direction
 ``w = −ray.d`` (Mitsuba's Stokes frame is (b, w × b, w), right-handed). Each
-sample is rotated into the image frame of DESIGN.md *before* pixel
+sample is rotated into the image frame of docs/design.md *before* pixel
 averaging (the frame turns quickly across a fisheye pixel): the first axis
 is the world vector the lens carries to image +x
 (:meth:`render.plugins.fisheye_sensor.FisheyeSensor.image_x_axis`), the

@@ -1,7 +1,7 @@
 """``rayleigh_pol``: the polarized Rayleigh phase function (Mitsuba plugin).
 
 Mitsuba's built-in ``rayleigh`` is not polarized (it warns and falls back to
-scalar; DESIGN.md). This one returns the full Rayleigh phase matrix of
+scalar; docs/design.md). This one returns the full Rayleigh phase matrix of
 :func:`physics.scattering.rayleigh_mueller` (twin in
 :mod:`render.plugins._mueller`) expressed in Mitsuba's world Stokes bases,
 which ``volpath`` multiplies into the path throughput, and importance-samples

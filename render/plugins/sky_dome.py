@@ -8,7 +8,10 @@ perpendicular to the plane through the sun, v and the observer, with degree
     DoLP = δ · sin²γ / (1 + cos²γ),
 
 δ < 1 the sky's maximum DoLP (multiple scattering and aerosols keep it near
-0.6–0.8 on clear days). The radiance is uniform over the dome (the sky's
+0.6–0.8 on clear days). Cloud adds unpolarized light: a share ``overcast``
+= f of the radiance is unpolarized, so the DoLP becomes (1 − f) times the
+clear-sky value at the same total radiance (the overcast-sky limit of a
+partly cloudy dome, with the cloud spread uniformly). The radiance is uniform over the dome (the sky's
 radiance distribution is a second-order effect for the AoP and is not
 modelled). Seen from below, this light is refracted by the ``dielectric``
 water surface, which adds its Fresnel polarization: the underwater Snell's
@@ -37,6 +40,10 @@ strategy.
      - float
      - 0.75
      - δ, DoLP at 90° from the sun [unitless]; traversable
+   * - overcast
+     - float
+     - 0
+     - f, unpolarized share of the radiance [0, 1]; traversable
 
 Example::
 
@@ -56,12 +63,12 @@ import drjit as dr
 import mitsuba as mi
 
 
-def sky_stokes_basis(view: mi.Vector3f, to_sun: mi.Vector3f, radiance, dolp_max):
+def sky_stokes_basis(view: mi.Vector3f, to_sun: mi.Vector3f, radiance, dolp_max, overcast=0.0):
     """(S0, S1, S2) of the sky seen along ``view`` (upward), in Mitsuba's basis of k = −view."""
     k = -view
     cos_g = dr.clip(dr.dot(view, to_sun), -1.0, 1.0)
     c2 = cos_g * cos_g
-    p = dolp_max * (1.0 - c2) / (1.0 + c2)
+    p = (1.0 - overcast) * dolp_max * (1.0 - c2) / (1.0 + c2)
     e = dr.cross(view, to_sun)                 # ⊥ the sun–observer–view plane, ⊥ k
     norm = dr.norm(e)
     b = mi.mueller.stokes_basis(k)
@@ -83,11 +90,15 @@ class RayleighSkyEmitter(mi.Emitter):
         if not 0.0 <= delta <= 1.0:
             raise ValueError(f"rayleigh_sky dolp_max must be in [0, 1] (got {delta})")
         self.dolp_max = dr.opaque(mi.Float, delta)
+        f = float(props.get("overcast", 0.0))
+        if not 0.0 <= f <= 1.0:
+            raise ValueError(f"rayleigh_sky overcast must be in [0, 1] (got {f})")
+        self.overcast = dr.opaque(mi.Float, f)
         self.m_flags = mi.EmitterFlags.Infinite | mi.EmitterFlags.SpatiallyVarying
 
     def eval(self, si, active=True):
         view = -si.wi                              # toward the sky; light propagates along si.wi
-        s0, s1, s2 = sky_stokes_basis(view, self.sun, self.radiance, self.dolp_max)
+        s0, s1, s2 = sky_stokes_basis(view, self.sun, self.radiance, self.dolp_max, self.overcast)
         up = view.z > 0.0
         M = mi.Matrix4f(s0, 0, 0, 0,
                         s1, 0, 0, 0,
@@ -111,11 +122,11 @@ class RayleighSkyEmitter(mi.Emitter):
         return mi.ScalarBoundingBox3f()
 
     def traverse(self, callback):
-        for name in ("radiance", "sun", "dolp_max"):
+        for name in ("radiance", "sun", "dolp_max", "overcast"):
             callback.put(name, getattr(self, name), mi.ParamFlags.NonDifferentiable)
 
     def parameters_changed(self, keys=[]):
-        dr.make_opaque(self.radiance, self.sun, self.dolp_max)
+        dr.make_opaque(self.radiance, self.sun, self.dolp_max, self.overcast)
 
     def to_string(self):
         return "RayleighSkyEmitter[]"

@@ -6,9 +6,9 @@ import os
 import numpy as np
 import pytest
 
+from formats import (TRUTH_ATTRIBUTES, InputError, atomic_path, MissingFileError, read_frame, read_input, read_json,
+                     read_sequence, write_frame, write_json, write_sequence)
 from physics.fisheye import FisheyeCamera
-from render.frame_io import (TRUTH_ATTRIBUTES, read_frame, read_sequence, write_frame,
-                             write_sequence)
 
 
 def _stokes(h=8, w=10, c=3, seed=0):
@@ -58,10 +58,10 @@ def test_write_frame_rejects_bad_shapes_and_zone_less_time(tmp_path):
 def test_unwritable_or_missing_paths_raise_oserror_naming_the_path(tmp_path):
     with pytest.raises(OSError, match="does not exist"):
         write_frame(tmp_path / "nope" / "f.exr", _stokes(), {})
-    with pytest.raises(OSError, match="not found"):
+    with pytest.raises(MissingFileError, match="missing.exr: frame file not found"):
         read_frame(tmp_path / "missing.exr")
     (tmp_path / "junk.exr").write_text("not an exr")
-    with pytest.raises(OSError, match="junk.exr"):
+    with pytest.raises(InputError, match="junk.exr: not a readable OpenEXR file"):
         read_frame(tmp_path / "junk.exr")
 
 
@@ -131,3 +131,39 @@ def test_non_numeric_truth_is_rejected(tmp_path):
     write_sequence(tmp_path / "s", _stokes(8, 8)[None], ["2025-12-20T14:00:00Z"], cam, truth={"lat": "north"})
     with pytest.raises(ValueError, match="truth"):
         read_sequence(tmp_path / "s")
+
+
+def test_input_error_is_one_line_with_file_problem_and_fix(tmp_path):
+    err = InputError(tmp_path / "a.toml", "unknown key 'x'", "remove it")
+    assert str(err) == f"{tmp_path / 'a.toml'}: unknown key 'x'; remove it"
+    assert isinstance(err, ValueError) and "\n" not in str(err)
+    assert isinstance(MissingFileError("f", "not found"), FileNotFoundError)
+
+
+def test_read_helpers_fail_clearly(tmp_path):
+    with pytest.raises(MissingFileError, match="nope.json: settings not found"):
+        read_input(tmp_path / "nope.json", "settings")
+    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(InputError, match="bin.json: not a text file"):
+        read_input(tmp_path / "bin.json")
+    (tmp_path / "bad.json").write_text('{"a": 1,\n}')
+    with pytest.raises(InputError, match="bad.json: invalid JSON .* at line 2"):
+        read_json(tmp_path / "bad.json")
+
+
+def test_atomic_write_leaves_no_temporary_and_keeps_the_old_file_on_failure(tmp_path):
+    path = write_json(tmp_path / "out.json", {"x": [1, 2]})
+    assert json.loads(path.read_text()) == {"x": [1, 2]}
+    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    with pytest.raises(RuntimeError):
+        with atomic_path(path) as tmp:
+            tmp.write_text("half written")
+            raise RuntimeError("killed mid-write")
+    assert json.loads(path.read_text()) == {"x": [1, 2]}
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def _umask():
+    m = os.umask(0)
+    os.umask(m)
+    return m

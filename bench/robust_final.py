@@ -1,0 +1,119 @@
+"""Final, once-only evaluation of :func:`inversion.sequence_fit.fit_sequence` (held-out worlds).
+
+Run only after the model, priors and settings are frozen. Renders (resumable)
+and fits:
+
+* the six sites of ``scenes/sites.toml`` (their days and waters), default
+  world, 64 frames, 64x64, 64 spp;
+* world variants at four reserved places (day fixed below before any run),
+  32 frames each: (a) sky DoLP max 0.5; (b) overcast: unpolarized sky,
+  sky ratio 1.0; (c) out-of-range waters (σt 0.3 and 4 m⁻¹, g 0.85, albedo
+  0.6); (d) camera 3 m deep; (e) single scattering only (max_depth 2).
+
+Each sequence is located from the old uncorrected frame fit and from the
+new sequence fit (no water given, no correction); the km error (WGS84
+geodesic) and the elevation RMSE against the ephemeris are scored after the
+estimate from the sequence's truth. Results: ``results/robust_analytic/report.json``
+(atomic write).
+
+Usage::
+
+    python bench/robust_final.py WORK_DIR [--smoke]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path[0] = str(Path(__file__).resolve().parents[1])
+
+from bench.robust_dev import evaluate_folder  # noqa: E402
+
+RESERVED = ((10.0, 100.0), (-45.0, 170.0), (60.0, 10.0), (-20.0, -45.0))
+VARIANT_DAY = "2025-09-10"
+VARIANT_WATERS = ("clear", "coastal", "turbid", "coastal")
+VARIANT_FRAMES = 32
+
+
+def _odd_water(sigma_t):
+    from scenes import load_water
+
+    w = load_water("coastal")
+    b = 0.6 * sigma_t
+    return dataclasses.replace(w, name=f"odd_c{sigma_t:g}", sigma_t_per_m=sigma_t, albedo=0.6, g=0.85,
+                               visibility_m=4.8 / sigma_t, particle_fraction=1.0 - 0.0019 / b)
+
+
+def jobs():
+    from scenes import list_sites, load_site
+
+    out = []
+    for s in list_sites():
+        site = load_site(s)
+        out.append(("sites", s, dict(lat=site.lat, lon=site.lon, day=site.day, water=site.water, n_frames=64)))
+    variants = {
+        "a_sky_dolp_0.5": lambda i: dict(sky_dolp_max=0.5, water=VARIANT_WATERS[i]),
+        "b_overcast": lambda i: dict(sky="uniform", sky_ratio=1.0, water=VARIANT_WATERS[i]),
+        "c_odd_water": lambda i: dict(water=_odd_water(0.3 if i % 2 == 0 else 4.0)),
+        "d_depth_3m": lambda i: dict(depth_m=3.0, water=VARIANT_WATERS[i]),
+        "e_single_scattering": lambda i: dict(max_depth=2, water=VARIANT_WATERS[i]),
+    }
+    for v, kw in variants.items():
+        for i, (lat, lon) in enumerate(RESERVED):
+            out.append((v, f"{v}_{lat:g}_{lon:g}", dict(lat=lat, lon=lon, day=VARIANT_DAY,
+                                                        n_frames=VARIANT_FRAMES, **kw(i))))
+    return out
+
+
+def main(work: Path, smoke: bool = False) -> None:
+    from formats import write_json
+    from render import render_sequence
+
+    todo = jobs()[:1] if smoke else jobs()
+    rows = []
+    for group, name, kw in todo:
+        folder = work / group / name
+        t0 = time.perf_counter()
+        if smoke:
+            kw = dict(kw, n_frames=4, size=16, spp=4)
+        render_sequence(folder, **kw)
+        t_render = time.perf_counter() - t0
+        r = evaluate_folder(folder)
+        r.update(group=group, name=name, render_s=t_render,
+                 world={k: (v.name if hasattr(v, "name") else v) for k, v in kw.items()})
+        rows.append(r)
+        print(f"{group:22s} {name:34s} old {r['old']['error_km']:8.1f} km {r['old']['elevation_rmse_deg']:5.2f}° | "
+              f"new {r['new']['error_km']:8.1f} km {r['new']['elevation_rmse_deg']:5.2f}° | "
+              f"t render {t_render:.0f} s fit {r['time_old_s']:.1f}/{r['time_new_s']:.1f} s", flush=True)
+        agg = {}
+        for g in sorted({x["group"] for x in rows}):
+            sel = [x for x in rows if x["group"] == g]
+            agg[g] = {tag: {"median_km": float(np.median([x[tag]["error_km"] for x in sel])),
+                            "worst_km": float(np.max([x[tag]["error_km"] for x in sel])),
+                            "median_elevation_rmse_deg": float(np.median([x[tag]["elevation_rmse_deg"] for x in sel])),
+                            "n": len(sel)} for tag in ("old", "new")}
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+        report = {"command": "python bench/robust_final.py " + str(work), "git_commit": commit,
+                  "old": "inversion.frame_fit.fit_frames (uncorrected single scattering)",
+                  "new": "inversion.sequence_fit.fit_sequence (defaults)", "rows": rows, "aggregates": agg}
+        if not smoke:
+            write_json(Path(__file__).resolve().parents[1] / "results/robust_analytic/report.json", report)
+    print(json.dumps(agg, indent=1))
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if a != "--smoke"]
+    smoke = "--smoke" in sys.argv[1:]
+    if smoke and not args:
+        import tempfile
+
+        args = [tempfile.mkdtemp(prefix="robust_final_smoke_")]
+    main(Path(args[0]), smoke)

@@ -1,0 +1,268 @@
+"""Joint fit of a whole sequence: per-frame sun (elevation, heading), nuisances shared by the sequence.
+
+The forward model adds to the pure-water sun term of :mod:`inversion.frame_fit`
+the light that a real water and sky add to it, each a physics term:
+
+* particles in the sun term: the single-scattering Mueller matrix is the
+  mix (1 − f)·molecules + f·particles (:func:`physics.single_scattering.single_scattering_stokes`
+  with ``particle_fraction`` f and the particles' maximum DoLP p_max; the
+  particles' asymmetry is held at Petzold's g = 0.924);
+* scattered skylight: the Rayleigh-polarized sky of maximum DoLP δ, refracted
+  and scattered once (:mod:`physics.skylight`), weighted by the sky ratio
+  r = πL/E_sun (its unpolarized part stands for an overcast sky and for the
+  diffuse, multiply scattered light: both send an azimuthally symmetric
+  pattern).
+
+Modelled Stokes (S1, S2) per pixel::
+
+    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h)
+
+Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ). The fit
+alternates (block coordinate descent, each block an optimistix
+Levenberg–Marquardt with ``throw=False``): frames given θ (the vmapped,
+robust frame kernel of :mod:`inversion.frame_fit`, the first time from its
+grid search, later warm-started), then θ given the frames (all usable
+frames' residuals stacked, plus weak Gaussian priors). No water type, no
+truth and no render enter: θ is fitted from the frames alone.
+
+Priors (the physically plausible range of each nuisance, as bounds through
+a logistic map and a weak pull toward a centre):
+
+* f ∈ [0, 1], centre 0.9 — natural waters scatter mostly by particles
+  (b_w ≈ 0.002 m⁻¹ against b ≈ 0.05–10 m⁻¹; Morel 1974, Mobley 1994 §3.8);
+* p_max ∈ [0.1, 0.9], centre 0.5 — the maximum particle DoLP (Voss & Fry 1984);
+* r ∈ [0, 2], centre 0.15 — clear skies give πL/E ≈ 0.1–0.2, overcast
+  much more (Iqbal 1983); also absorbs multiply scattered light;
+* δ ∈ [0, 1], centre 0.6 — clear-sky maximum DoLP 0.6–0.8 (Coulson 1988).
+
+References
+----------
+.. [1] S. Aghajanzadeh et al., "Global Underwater Geolocation from
+   Time-Lapse Polarization Imagery".
+.. [2] K. J. Voss, E. S. Fry, Applied Optics 23(23), 4427 (1984).
+.. [3] K. L. Coulson, *Polarization and Intensity of Light in the Atmosphere* (1988).
+.. [4] M. Iqbal, *An Introduction to Solar Radiation*, Academic Press (1983).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from numbers import Integral, Real
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from inversion.frame_fit import (DEFAULT_AOP_SCALE_DEG, DEFAULT_FIT_SIZE, MIN_MEDIAN_DOLP,
+                                 MIN_PIXEL_FRACTION, FrameFit, SunModel, _elevation_of, _observed,
+                                 _pixel_residuals, _unit_aop, central_difference_jvp, frame_fit_result,
+                                 prepare_frames, run_kernel)
+from inversion._robust import check_loss
+from physics.fisheye import FisheyeCamera, pixel_polar
+from physics.single_scattering import single_scattering_stokes
+from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes
+from physics.snell import N_WATER
+
+#: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
+#: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
+NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max")
+BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
+          "sky_dolp_max": (0.0, 1.0)}
+PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6}
+PRIOR_LOGIT_SIGMA = 2.0
+#: Alternation rounds (frames | nuisances) after the first frame fit.
+DEFAULT_ROUNDS = 2
+
+
+def _bounded(t):
+    lo = jnp.array([BOUNDS[k][0] for k in NUISANCES])
+    hi = jnp.array([BOUNDS[k][1] for k in NUISANCES])
+    return lo + (hi - lo) * jax.nn.sigmoid(t)
+
+
+def _unbounded(values) -> np.ndarray:
+    out = []
+    for k, v in zip(NUISANCES, values):
+        lo, hi = BOUNDS[k]
+        x = min(max((float(v) - lo) / (hi - lo), 1e-4), 1 - 1e-4)
+        out.append(math.log(x / (1.0 - x)))
+    return np.array(out)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustModel:
+    """Sun (molecules + particles) + scattered Rayleigh skylight; ``margs = (t, sky_table_values)``."""
+
+    n_water: float = N_WATER
+
+    def stokes(self, e, h, camera, margs):
+        """Modelled (S0, S1, S2) [H, W, 3] at one (elevation [°], heading [°])."""
+        t, sky = margs
+        f, p_max, r, delta = (_bounded(t)[i] for i in range(4))
+        sun = single_scattering_stokes(e, h, camera, n_water=self.n_water, particle_fraction=f,
+                                       particle_g=TABLE_PARTICLE_G, particle_p_max=p_max,
+                                       depolarization=WATER_RHO)[..., :3]
+        k = table_stokes(sky, e, h, camera)                                   # [H, W, K, 3]
+        if sky.shape[-2] == 1:              # already combined for this θ (:func:`combined_sky`)
+            return sun + k[..., 0, :]
+        skyl = (1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :])
+        return sun + r * skyl
+
+    def unit(self, e, h, camera, margs):
+        if jnp.ndim(e) > 0:
+            return jax.vmap(lambda a, b: self.unit(a, b, camera, margs))(e, h)
+        return _unit_aop(self.stokes(e, h, camera, margs))
+
+
+def combined_sky(t, sky):
+    """The sky table's components summed with the weights of θ: [E, T, A, 1, 3] (a 4x cheaper lookup)."""
+    f, _, r, delta = (_bounded(jnp.asarray(t))[i] for i in range(4))
+    c = (1.0 - f) * (sky[..., 0, :] + delta * sky[..., 1, :]) + f * (sky[..., 2, :] + delta * sky[..., 3, :])
+    return (r * c)[..., None, :]
+
+
+#: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).
+NUISANCE_FRAMES = 32
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceFit:
+    """Result of :func:`fit_sequence`.
+
+    Attributes
+    ----------
+    frames : FrameFit
+        Per-frame estimates under the fitted nuisances (elevation_deg,
+        sigma_elevation_deg, heading_deg, reasons, flags, …).
+    nuisances : dict of str to float
+        The fitted sequence nuisances (``NUISANCES``) in their physical units.
+    history : list of dict
+        Nuisances and total cost after each round.
+    """
+
+    frames: FrameFit
+    nuisances: dict
+    history: list
+
+    @property
+    def elevation_deg(self):
+        return self.frames.elevation_deg
+
+    @property
+    def sigma_deg(self):
+        return self.frames.sigma_elevation_deg
+
+    @property
+    def flags(self):
+        return tuple(r or f for r, f in zip(self.frames.reasons, self.frames.flags))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"nuisances": dict(self.nuisances), "history": list(self.history), "frames": self.frames.rows()}
+
+
+@functools.lru_cache(maxsize=8)
+def _nuisance_solver(camera, model, loss, max_steps):
+    """The jitted nuisance LM for one camera, model and loss (compiled once, reused by every sequence)."""
+    res = _nuisance_residuals(camera, model, loss)
+
+    @jax.jit
+    def solve(t, args):
+        tol = 1e-6
+        sol = optx.least_squares(res, optx.LevenbergMarquardt(rtol=tol, atol=tol), t, args=args,
+                                 max_steps=max_steps, throw=False)
+        r = res(sol.value, args)
+        return sol.value, 0.5 * jnp.sum(r * r), sol.result == optx.RESULTS.successful
+
+    return solve
+
+
+def _nuisance_residuals(camera, model, loss):
+    """Stacked robust residuals of all frames at fixed (e, h), as a function of θ (plus priors)."""
+    def plain(t, args):
+        y, u_obs, w, scale, keep, sky, t0 = args
+
+        def one(yi, ui, wi, si, ki):
+            u_m, _ = model.unit(_elevation_of(yi[0]), yi[1], camera, (t, sky))
+            return (_pixel_residuals(u_m, ui, wi, si, loss) * ki).reshape(-1)
+
+        r = jax.vmap(one)(y, u_obs, w, scale, keep).reshape(-1)
+        return jnp.concatenate([r, (t - t0) / PRIOR_LOGIT_SIGMA])
+
+    return central_difference_jvp(plain)
+
+
+def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, max_steps=30):
+    idx = np.flatnonzero(keep)
+    idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, min(NUISANCE_FRAMES, idx.size))).astype(int))]
+    u_obs, w, _, _, _ = jax.vmap(_observed)(jnp.asarray(sb[idx]), jnp.asarray(ub[idx]))
+    args = (jnp.asarray(out["y"][idx]), u_obs, w, jnp.asarray(out["scale"][idx]),
+            jnp.ones(idx.size, u_obs.dtype), sky, jnp.asarray(t0, u_obs.dtype))
+    value, cost, ok = _nuisance_solver(cam_b, model, loss, int(max_steps))(jnp.asarray(t, u_obs.dtype), args)
+    return np.asarray(value), float(cost), bool(ok)
+
+
+def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_WATER,
+                 fit_size: Integral | None = DEFAULT_FIT_SIZE, loss: str = "cauchy",
+                 aop_scale_deg: Real = DEFAULT_AOP_SCALE_DEG, rounds: Integral = DEFAULT_ROUNDS,
+                 max_steps: Integral = 60, nuisances: dict | None = None) -> SequenceFit:
+    """Fit every frame's sun elevation and heading with water and sky nuisances shared by the sequence.
+
+    Parameters
+    ----------
+    stokes : array [N, H, W, C]
+        Stokes frames (S0, S1, S2[, S3]) of one sequence (one camera, one water, one sky).
+    camera : FisheyeCamera
+    masks : bool array [N, H, W], optional
+        False marks saturated or occluded pixels.
+    n_water : float
+        Refractive index of the water [unitless].
+    fit_size, loss, aop_scale_deg, max_steps
+        As :func:`inversion.frame_fit.fit_frames`.
+    rounds : int
+        Alternations (nuisances | frames) after the first frame fit; 0 keeps the priors' centres.
+    nuisances : dict, optional
+        Fix the nuisances to these values (``NUISANCES`` keys) instead of fitting them.
+
+    Returns
+    -------
+    SequenceFit
+    """
+    loss = check_loss(loss)
+    if int(rounds) < 0:
+        raise ValueError(f"rounds must be >= 0 (got {rounds})")
+    if nuisances is not None and set(nuisances) != set(NUISANCES):
+        raise ValueError(f"nuisances must give exactly {', '.join(NUISANCES)} (got {sorted(nuisances)})")
+    sb, ub, cam_b, n = prepare_frames(stokes, camera, masks, fit_size)
+    circle = int(np.asarray(pixel_polar(cam_b)[2]).sum())
+    model = RobustModel(float(n_water))
+    sky = jnp.asarray(skylight_table(float(n_water)).values, dtype=jnp.result_type(float))
+    t0 = _unbounded([PRIOR_CENTRE[k] for k in NUISANCES])
+    t = _unbounded([nuisances[k] for k in NUISANCES]) if nuisances else t0.copy()
+    kw = dict(loss=loss, max_steps=max_steps, aop_scale_deg=aop_scale_deg)
+    # Starts: today's pure-water frame fit (grid search, two LM starts), then
+    # the full model from there: cheaper than a grid search with the full model.
+    out = run_kernel(sb, ub, cam_b, n, model=SunModel(), margs=float(n_water), **kw)
+    history = []
+    n_rounds = int(rounds) if nuisances is None else 0
+    for k in range(n_rounds + 1):
+        last = k == n_rounds
+        out = run_kernel(sb, ub, cam_b, n, model=model, margs=(jnp.asarray(t), combined_sky(t, sky)),
+                         y0=out["y"], refine=last, **kw)
+        history.append(dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t)))))) | {"round": k})
+        if last:
+            break
+        keep = (out["n_pixels"] >= MIN_PIXEL_FRACTION * circle) & (out["median_dolp"] >= MIN_MEDIAN_DOLP)
+        if keep.sum() < 2:
+            t = t0.copy()
+            continue
+        t, cost, ok = _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0)
+        history[-1].update(nuisance_cost=cost, nuisance_converged=ok)
+    fitted = dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t))))))
+    return SequenceFit(frame_fit_result(out, cam_b), fitted, history)
+
+
+__all__ = ["BOUNDS", "NUISANCES", "PRIOR_CENTRE", "RobustModel", "SequenceFit", "fit_sequence"]

@@ -1,0 +1,159 @@
+"""Checkpoints: safetensors weights + a JSON sidecar (config, provenance, training state) + optimizer state.
+
+A checkpoint named ``NAME`` is up to three files:
+
+- ``NAME.safetensors`` — the model's tensors (float32, exact bytes);
+- ``NAME.json`` — ``{"format", "model_config", "weights_sha256", "train"?,
+  "provenance"?}``; it is written last and names the SHA-256 of the
+  weights it belongs to, so a torn or mixed set is detected on load;
+- ``NAME.optim.safetensors`` (resume checkpoints only) — the optimizer's
+  per-parameter tensors; its hyper-parameters and step counters live in
+  the JSON.
+
+Every file is written to a temporary name and renamed (atomic on POSIX),
+so a kill -9 at any moment leaves either the previous or the new
+checkpoint. Loading checks existence, parse, hash and config, and raises
+:class:`CheckpointError` (one line: file, problem, fix).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from formats import InputError, atomic_path, write_json
+from learned.model import PolarTransformer, PolarTransformerConfig
+
+FORMAT = "polargeo.polar_transformer/1"
+
+
+class CheckpointError(InputError):
+    """A checkpoint that is missing, corrupt or made for another model."""
+
+
+def _paths(path) -> tuple[Path, Path, Path]:
+    p = Path(path)
+    stem = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
+    return stem.with_suffix(".safetensors"), stem.with_suffix(".json"), Path(str(stem) + ".optim.safetensors")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _save_tensors(tensors: dict[str, torch.Tensor], path: Path) -> None:
+    with atomic_path(path, ".safetensors") as tmp:
+        save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
+
+
+def _optimizer_split(opt: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    sd = opt.state_dict()
+    tensors, scalars = {}, {}
+    for pid, st in sd["state"].items():
+        for k, v in st.items():
+            if torch.is_tensor(v) and v.ndim > 0:
+                tensors[f"{pid}.{k}"] = v
+            else:
+                scalars[f"{pid}.{k}"] = float(v.item() if torch.is_tensor(v) else v)
+    return tensors, {"param_groups": sd["param_groups"], "scalars": scalars}
+
+
+def save_checkpoint(path, model: torch.nn.Module, *, optimizer: torch.optim.Optimizer | None = None,
+                    train_state: dict[str, Any] | None = None, provenance: dict[str, Any] | None = None) -> Path:
+    """Write ``path`` (.safetensors + .json [+ .optim.safetensors]) atomically; returns the weights path."""
+    w, j, o = _paths(path)
+    w.parent.mkdir(parents=True, exist_ok=True)
+    model = getattr(model, "module", model)  # unwrap DistributedDataParallel
+    meta: dict[str, Any] = {"format": FORMAT, "model_config": model.cfg.to_dict()}
+    if optimizer is not None:
+        tensors, rest = _optimizer_split(optimizer)
+        _save_tensors(tensors, o)
+        meta["optimizer"] = {**rest, "sha256": _sha256(o)}
+    _save_tensors(dict(model.state_dict()), w)
+    meta["weights_sha256"] = _sha256(w)
+    meta["n_parameters"] = int(sum(p.numel() for p in model.parameters()))
+    if train_state is not None:
+        meta["train"] = train_state
+    if provenance is not None:
+        meta["provenance"] = provenance
+    write_json(j, meta)
+    return w
+
+
+def read_meta(path) -> dict[str, Any]:
+    """The JSON sidecar of a checkpoint, checked against its weights file."""
+    w, j, _ = _paths(path)
+    for f, what in ((j, "checkpoint config"), (w, "checkpoint weights")):
+        if not f.is_file():
+            raise CheckpointError(f, f"{what} not found", "give an existing checkpoint (NAME.safetensors + NAME.json)")
+    try:
+        meta = json.loads(j.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(j, f"not readable JSON ({exc.__class__.__name__})", "re-save the checkpoint") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or "model_config" not in meta:
+        raise CheckpointError(j, f"not a {FORMAT} checkpoint config", "give a checkpoint written by polargeo train")
+    if _sha256(w) != meta.get("weights_sha256"):
+        raise CheckpointError(w, "weights do not match the SHA-256 in its JSON (corrupt or from another save)",
+                              "re-train or restore both files together")
+    return meta
+
+
+def _config_diff(a: PolarTransformerConfig, b: PolarTransformerConfig) -> str:
+    da, db = a.to_dict(), b.to_dict()
+    return ", ".join(f"{k} {da[k]!r} in file vs {db[k]!r} requested" for k in da if da[k] != db[k])
+
+
+def load_checkpoint(path, *, expect_config: PolarTransformerConfig | None = None,
+                    map_location: str = "cpu") -> tuple[PolarTransformer, dict[str, Any]]:
+    """Rebuild the model from a checkpoint (bit-exact weights); refuse one made for another config."""
+    w, j, _ = _paths(path)
+    meta = read_meta(path)
+    try:
+        cfg = PolarTransformerConfig.from_dict(meta["model_config"])
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(j, f"bad model_config ({exc})", "give a checkpoint written by this version") from None
+    if expect_config is not None and cfg != expect_config:
+        raise CheckpointError(j, f"model config mismatch: {_config_diff(cfg, expect_config)}",
+                              "use a checkpoint trained with this config, or drop the conflicting options")
+    model = PolarTransformer(cfg)
+    try:
+        tensors = load_file(str(w), device=map_location)
+        missing, unexpected = model.load_state_dict(tensors, strict=False)
+    except Exception as exc:  # safetensors raises its own error types for torn files
+        raise CheckpointError(w, f"cannot load weights ({exc.__class__.__name__}: {exc})".splitlines()[0],
+                              "re-train or restore the file") from None
+    if missing or unexpected:
+        raise CheckpointError(w, f"weights do not fit the config (missing {list(missing)[:3]}, "
+                              f"unexpected {list(unexpected)[:3]})", "re-save the checkpoint")
+    return model, meta
+
+
+def load_optimizer_state(path, optimizer: torch.optim.Optimizer, meta: dict[str, Any]) -> None:
+    """Restore the optimizer saved beside a resume checkpoint."""
+    _, _, o = _paths(path)
+    info = meta.get("optimizer")
+    if info is None or not o.is_file():
+        raise CheckpointError(o, "no optimizer state beside this checkpoint", "resume from a checkpoint saved by training")
+    if _sha256(o) != info.get("sha256"):
+        raise CheckpointError(o, "optimizer state does not match its JSON", "restore the files together")
+    tensors = load_file(str(o))
+    state: dict[int, dict[str, Any]] = {}
+    for key, v in tensors.items():
+        pid, name = key.split(".", 1)
+        state.setdefault(int(pid), {})[name] = v
+    for key, v in info["scalars"].items():
+        pid, name = key.split(".", 1)
+        state.setdefault(int(pid), {})[name] = torch.tensor(v)
+    optimizer.load_state_dict({"state": state, "param_groups": info["param_groups"]})
+
+
+__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "load_optimizer_state", "read_meta", "FORMAT"]

@@ -1,0 +1,12 @@
+"""Options shared by several commands, declared once."""
+
+from __future__ import annotations
+
+import typer
+
+CORRECTION = typer.Option(None, "--correction",
+                          help="Model-mismatch correction file (JSON written by polargeo fit --train-correction).")
+WATER_CURVE = typer.Option(None, "--water",
+                           help="Use this water's curve of the correction; auto: the nearest in DoLP contrast.")
+
+__all__ = ["CORRECTION", "WATER_CURVE"]

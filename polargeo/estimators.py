@@ -1,0 +1,266 @@
+"""The estimators an evaluation runs side by side, behind one small registry.
+
+Each entry turns a sequence folder into a position, an elevation curve and
+the solver's bound: the analytic ones through
+:func:`polargeo.locate.locate_sequence`, the robust one through
+:func:`inversion.sequence_fit.fit_sequence`, the learned ones through
+:func:`learned.infer.predict_sequence`, every curve then through the one
+shared solver (:func:`inversion.geolocate`). An estimator sees what
+``polargeo locate`` sees: the pixels and masks, the UTC times and the camera
+— never the water type, the frames' truth attributes or the ``truth`` block
+(``locate_sequence`` reads that only after the estimate, for its own error
+figure, which evaluation ignores).
+
+An entry is *present* when its code (and, for the learned ones, a
+checkpoint) exists; :func:`available` says why one is not, in one line.
+
+=================  ==========================================================
+``analytic``       the per-frame single-scattering fit → shared solver (no correction)
+``analytic_cal``   the same with the shipped Mitsuba calibration (pooled curve, no water given)
+``robust``         the robust analytic fit (nuisances fitted per sequence)
+``learned``        the Polar Transformer's own latitude/longitude head
+``learned_curve``  the Polar Transformer's elevation curve → shared solver
+``fused``          learned and robust-analytic curves fused → shared solver
+=================  ==========================================================
+
+References
+----------
+.. [1] S. Aghajanzadeh et al., "Global Underwater Geolocation from Time-Lapse
+   Polarization Imagery" (the learned model and its comparison with the
+   physics-based fit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from formats import MissingFileError
+
+__all__ = ["ESTIMATORS", "Estimate", "EstimatorSpec", "available", "default_checkpoint", "run_estimator"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """One estimator's answer for one sequence (``status`` "ok" or why there is no position)."""
+
+    status: str
+    lat: float | None = None
+    lon: float | None = None
+    crlb_ns_km: float | None = None
+    crlb_ew_km: float | None = None
+    utc: np.ndarray | None = None            # datetime64[ns] [N]
+    elevation_deg: np.ndarray | None = None  # [N], NaN where unused
+    n_frames: int = 0
+    n_used: int = 0
+    flags: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class EstimatorSpec:
+    """A registry entry: what the estimator is and which code it needs."""
+
+    name: str
+    description: str
+    needs: str                        # module (or "module:name") that must be importable
+    oracle: bool = False
+    learned: bool = False             # needs a checkpoint
+
+    def info(self) -> dict[str, Any]:
+        return {"description": self.description, "oracle": self.oracle, "learned": self.learned}
+
+
+ESTIMATORS: dict[str, EstimatorSpec] = {e.name: e for e in (
+    EstimatorSpec("analytic", "single-scattering frame fit → shared solver; no correction, no oracle",
+                  "polargeo.locate"),
+    EstimatorSpec("analytic_cal", "analytic fit with the shipped opt-in calibration (fitted on independent "
+                  "Mitsuba renders of the three water types); pooled curve, the water is not given",
+                  "scenes:SHIPPED_CORRECTION"),
+    EstimatorSpec("robust", "robust analytic fit: particles and scattered skylight in the model, nuisances "
+                  "fitted per sequence; no correction, no oracle", "inversion.sequence_fit:fit_sequence"),
+    EstimatorSpec("learned", "Polar Transformer: its own latitude/longitude head", "learned.infer:predict_sequence",
+                  learned=True),
+    EstimatorSpec("learned_curve", "Polar Transformer elevation curve (with its σ) → shared solver",
+                  "learned.infer:predict_sequence", learned=True),
+    EstimatorSpec("fused", "learned and robust-analytic curves fused per sample (inverse variance, "
+                  "inflated by their disagreement) → shared solver", "learned.infer:fuse_with_analytic",
+                  learned=True),
+)}
+
+
+def default_checkpoint() -> Path | None:
+    """The shipped default checkpoint (learned/checkpoints/default.*), or None when there is none."""
+    try:
+        from learned.infer import DEFAULT_CHECKPOINT
+    except ImportError:
+        return None
+    return Path(DEFAULT_CHECKPOINT) if Path(DEFAULT_CHECKPOINT).is_file() else None
+
+
+def _importable(needs: str) -> bool:
+    import importlib
+
+    mod, _, attr = needs.partition(":")
+    try:
+        m = importlib.import_module(mod)
+    except ImportError:
+        return False
+    return not attr or hasattr(m, attr)
+
+
+def available(name: str, checkpoint: str | Path | None = None) -> str | None:
+    """None when estimator ``name`` can run; otherwise the one-line reason it cannot."""
+    if name not in ESTIMATORS:
+        return f"unknown estimator {name!r}: one of {', '.join(ESTIMATORS)}"
+    spec = ESTIMATORS[name]
+    if not _importable(spec.needs):
+        return f"its code ({spec.needs}) is not in this checkout"
+    if name == "fused" and available("robust") is not None:
+        return "it fuses with the robust analytic curve, which is not in this checkout"
+    if spec.learned:
+        if checkpoint is None:
+            return "no checkpoint"
+        if not Path(checkpoint).exists():
+            return f"checkpoint {checkpoint} does not exist"
+    return None
+
+
+def _finite(x) -> float | None:
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+class _Curve:
+    """An elevation curve of one sequence: times, elevations and sigmas [°], used samples."""
+
+    def __init__(self, utc, elevation_deg, sigma_deg, used):
+        self.utc = np.asarray(utc, "datetime64[ns]")
+        self.used = np.asarray(used, bool) & np.isfinite(np.asarray(elevation_deg, float))
+        self.elevation_deg = np.where(self.used, np.asarray(elevation_deg, float), np.nan)
+        self.sigma_deg = np.asarray(sigma_deg, float)
+
+
+def _solve(curve: _Curve):
+    """The shared solver on a curve (raises ValueError with too few samples)."""
+    import jax
+
+    from inversion import geolocate
+    from polargeo.locate import MIN_FRAMES
+
+    n = int(curve.used.sum())
+    if n < MIN_FRAMES:
+        raise ValueError(f"only {n} usable frames of {curve.utc.size}; at least {MIN_FRAMES} are needed")
+    with jax.enable_x64(True):
+        return geolocate(curve.utc, np.nan_to_num(curve.elevation_deg), curve.sigma_deg, mask=curve.used)
+
+
+def _estimate(geo, curve: _Curve, lat=None, lon=None) -> Estimate:
+    flags = (["ambiguous"] if geo is not None and geo.ambiguous else []) + \
+            ([f"ill_posed: {'; '.join(geo.reasons)}"] if geo is not None and geo.ill_posed else [])
+    crlb = None if geo is None else geo.crlb_ellipse
+    return Estimate(status="ok", lat=float(geo.lat_deg if lat is None else lat),
+                    lon=float(geo.lon_deg if lon is None else lon),
+                    crlb_ns_km=None if crlb is None else _finite(crlb.sigma_ns_km),
+                    crlb_ew_km=None if crlb is None else _finite(crlb.sigma_ew_km),
+                    utc=curve.utc, elevation_deg=curve.elevation_deg, n_frames=int(curve.utc.size),
+                    n_used=int(curve.used.sum()), flags=tuple(flags))
+
+
+def _analytic(folder, correction=None) -> Estimate:
+    from polargeo.locate import locate_sequence
+
+    r = locate_sequence(folder, method="analytic", correction=correction)
+    c = r.curve
+    return _estimate(r.geolocation, _Curve(c.utc, c.elevation_deg, c.sigma_deg, c.used))
+
+
+@functools.lru_cache(maxsize=4)
+def _robust_curve(folder: str) -> _Curve:
+    from formats import read_sequence
+    from inversion.sequence_fit import fit_sequence
+    from polargeo.locate import DEFAULT_SIGMA_FLOOR_DEG
+
+    seq = read_sequence(folder)
+    stokes, masks = seq.load()                 # pixels and masks only
+    fit = fit_sequence(stokes, seq.camera, masks).frames
+    used = ~np.asarray(fit.no_signal) & np.isfinite(fit.elevation_deg)
+    # The same sigma floor as `polargeo locate` (the Jacobian sigma ignores model mismatch).
+    sigma = np.sqrt(np.nan_to_num(np.asarray(fit.sigma_elevation_deg, float)) ** 2 + DEFAULT_SIGMA_FLOOR_DEG ** 2)
+    return _Curve(seq.utc, fit.elevation_deg, sigma, used)
+
+
+@functools.lru_cache(maxsize=2)
+def _model(checkpoint: str):
+    from learned.infer import load_model
+
+    return load_model(checkpoint)[0]
+
+
+@functools.lru_cache(maxsize=4)
+def _learned(folder: str, checkpoint: str):
+    from learned.infer import predict_sequence
+
+    return predict_sequence(folder, checkpoint, model=_model(checkpoint), solve=True)
+
+
+def _learned_curve(est) -> _Curve:
+    return _Curve(est.utc, est.elevation_deg, est.sigma_deg, np.ones(len(est.utc), bool))
+
+
+def _run(name: str, folder: str, checkpoint: str | None) -> Estimate:
+    if name == "analytic":
+        return _analytic(folder)
+    if name == "analytic_cal":
+        from scenes import SHIPPED_CORRECTION
+
+        return _analytic(folder, SHIPPED_CORRECTION)
+    if name == "robust":
+        c = _robust_curve(folder)
+        return _estimate(_solve(c), c)
+    est = _learned(folder, checkpoint)
+    if name == "learned":
+        return _estimate(None, _learned_curve(est), est.head_lat_deg, est.head_lon_deg)
+    if name == "learned_curve":
+        c = _learned_curve(est)
+        if est.geolocation is None:
+            return _estimate(_solve(c), c)
+        return _estimate(est.geolocation, c)
+    from learned.infer import fuse_with_analytic
+
+    a = _robust_curve(folder)
+    f = fuse_with_analytic(est, a.utc, a.elevation_deg, a.sigma_deg, a.used)
+    c = _Curve(a.utc, f.elevation_deg, f.sigma_deg, np.isfinite(f.elevation_deg))
+    return _estimate(_solve(c), c)
+
+
+def run_estimator(name: str, folder: str | Path, checkpoint: str | Path | None = None) -> Estimate:
+    """Run estimator ``name`` on a sequence folder.
+
+    Bad data in the sequence (no usable frame, too few frames: a
+    ``ValueError``) becomes the estimate's ``status``; an estimator that
+    cannot run raises :class:`formats.InputError` (a missing checkpoint:
+    :class:`formats.MissingFileError`).
+    """
+    from formats import InputError
+
+    why = available(name, checkpoint)
+    if why is not None:
+        if ESTIMATORS.get(name) is not None and ESTIMATORS[name].learned and "checkpoint" in why:
+            raise MissingFileError("--checkpoint", f"estimator {name}: {why}",
+                                   "give an existing checkpoint, or train one with `polargeo train`")
+        raise InputError("--estimators", f"estimator {name}: {why}", "omit it")
+    try:
+        return _run(name, str(folder), None if checkpoint is None else str(checkpoint))
+    except InputError:
+        raise
+    except ValueError as exc:
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return Estimate(status=text.replace(str(folder), "sequence"))
