@@ -14,7 +14,7 @@ export DRJIT_LIBLLVM_PATH := $(LLVM_LIB)
 export JAX_PLATFORMS := cpu
 export XLA_PYTHON_CLIENT_PREALLOCATE := false
 
-.PHONY: demo test install llvm clean bench
+.PHONY: demo test install llvm clean bench results
 
 install: $(VENV)/.installed llvm
 
@@ -42,6 +42,9 @@ test: install
 
 demo: install
 	$(VENV)/bin/polargeo demo --out demo_out
+
+results: install
+	$(VENV)/bin/polargeo report
 
 bench: install
 	@for b in bench/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

@@ -15,7 +15,7 @@ Usage::
 
     nice python bench/coverage.py run CACHE_DIR [--per-world N]   # render + fit (resumable), then report
     nice python bench/coverage.py choose CACHE_DIR                 # print the factor the dev worlds call for
-    python bench/coverage.py run CACHE_DIR --smoke                 # 1 tiny sequence, no report written
+    python bench/coverage.py --smoke                               # synthetic curves, no render, no report
 
 Writes ``results/coverage/report.json`` (rows, aggregates, git commit, command).
 """
@@ -44,7 +44,7 @@ WORLDS = {
     "deep_coastal": dict(water="coastal", depth_m=4.0, max_depth=3),
 }
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
-N_DEV = 8           # sequences per development world
+N_DEV = 16          # sequences per development world
 N_TEST = 25         # sequences per reported world (4 x 25 = 100)
 P1, P2 = 1 - np.exp(-0.5), 1 - np.exp(-2.0)
 
@@ -68,7 +68,26 @@ def _curve_path(cache: Path, name: str) -> Path:
     return cache / "curves" / f"{name}.json"
 
 
-def prepare(cache: Path, per_world: int | None = None, smoke: bool = False) -> list[dict]:
+def _smoke_rows() -> list[dict]:
+    """Two synthetic curves (ephemeris + seeded noise, no render, no fit): exercises solve and report only."""
+    import jax
+
+    from physics.ephemeris import sun_position
+    from physics.utc import format_utc, parse_utc
+
+    rows = []
+    for k, world in enumerate(("dev_clear", "hazy_sky")):
+        utc = parse_utc([f"2025-06-01T{h:02d}:00:00Z" for h in range(12, 22)])
+        with jax.enable_x64(True):
+            el = np.asarray(sun_position(utc, 30.0, -60.0)[0])
+        el = el + np.random.default_rng(k).normal(0, 0.5, el.size)
+        rows.append({"name": f"{world}_smoke", "world": world, "lat": 30.0, "lon": -60.0, "day": "2025-06-01",
+                     "utc": format_utc(utc), "elevation_deg": el.tolist(), "sigma_deg": [0.5] * el.size,
+                     "used": [bool(e > 5) for e in el]})
+    return rows
+
+
+def prepare(cache: Path, per_world: int | None = None) -> list[dict]:
     """Render (resumable) and fit each case; the fitted curve is cached as JSON."""
     import jax
 
@@ -77,7 +96,7 @@ def prepare(cache: Path, per_world: int | None = None, smoke: bool = False) -> l
     from polargeo.locate import fit_sequence
     from render import render_sequence
 
-    cases = _cases(1 if smoke else per_world)[:1] if smoke else _cases(per_world)
+    cases = _cases(per_world)
     (cache / "curves").mkdir(parents=True, exist_ok=True)
     rows = []
     t0 = time.time()
@@ -88,8 +107,6 @@ def prepare(cache: Path, per_world: int | None = None, smoke: bool = False) -> l
             continue
         folder = cache / "seq" / name
         kw = dict(RENDER, **WORLDS[world])
-        if smoke:
-            kw.update(n_frames=6, size=16, spp=4)
         if not (folder / "sequence.json").is_file():
             render_sequence(folder, lat=lat, lon=lon, day=day, seed=i, **kw)
         with jax.enable_x64(False):
@@ -204,11 +221,7 @@ def main(argv: list[str]) -> int:
     mode = args[0] if args else "run"
     cache = Path(args[1]) if len(args) > 1 else ROOT / "out" / "coverage"
     per_world = int(args[args.index("--per-world") + 1]) if "--per-world" in args else None
-    if smoke:
-        import tempfile
-
-        cache = Path(tempfile.mkdtemp(prefix="coverage-smoke-"))
-    rows = prepare(cache, per_world, smoke=smoke)
+    rows = _smoke_rows() if smoke else prepare(cache, per_world)
     solved = solve(rows)
     if mode == "choose":
         print(f"development worlds call for factor {choose_factor(solved)}")

@@ -6,9 +6,10 @@ and fits:
 * the six sites of ``scenes/sites.toml`` (their days and waters), default
   world, 64 frames, 64x64, 64 spp;
 * world variants at four reserved places (day fixed below before any run),
-  32 frames each: (a) sky DoLP max 0.5; (b) overcast: unpolarized sky,
+  16 frames each: (a) sky DoLP max 0.5; (b) overcast: unpolarized sky,
   sky ratio 1.0; (c) out-of-range waters (σt 0.3 and 4 m⁻¹, g 0.85, albedo
   0.6); (d) camera 3 m deep; (e) single scattering only (max_depth 2).
+  (16 frames: the shared cores did not allow more in the time of the run.)
 
 Each sequence is located from the old uncorrected frame fit and from the
 new sequence fit (no water given, no correction); the km error (WGS84
@@ -19,6 +20,8 @@ estimate from the sequence's truth. Results: ``results/robust_analytic/report.js
 Usage::
 
     python bench/robust_final.py WORK_DIR [--smoke]
+    python bench/robust_final.py WORK_DIR --render-only   # then
+    python bench/robust_final.py WORK_DIR --fit-only      # fits the rendered sequences
 """
 
 from __future__ import annotations
@@ -39,7 +42,9 @@ from bench.robust_dev import evaluate_folder  # noqa: E402
 RESERVED = ((10.0, 100.0), (-45.0, 170.0), (60.0, 10.0), (-20.0, -45.0))
 VARIANT_DAY = "2025-09-10"
 VARIANT_WATERS = ("clear", "coastal", "turbid", "coastal")
-VARIANT_FRAMES = 32
+VARIANT_FRAMES = 16
+#: The fit-only pass stops waiting for renders at this time (the session's hard stop budget).
+DEADLINE_UNIX = float(__import__("os").environ.get("ROBUST_FINAL_DEADLINE_UNIX", "inf"))
 
 
 def _odd_water(sigma_t):
@@ -59,11 +64,11 @@ def jobs():
         site = load_site(s)
         out.append(("sites", s, dict(lat=site.lat, lon=site.lon, day=site.day, water=site.water, n_frames=64)))
     variants = {
+        "e_single_scattering": lambda i: dict(max_depth=2, water=VARIANT_WATERS[i]),
         "a_sky_dolp_0.5": lambda i: dict(sky_dolp_max=0.5, water=VARIANT_WATERS[i]),
         "b_overcast": lambda i: dict(sky="uniform", sky_ratio=1.0, water=VARIANT_WATERS[i]),
         "c_odd_water": lambda i: dict(water=_odd_water(0.3 if i % 2 == 0 else 4.0)),
         "d_depth_3m": lambda i: dict(depth_m=3.0, water=VARIANT_WATERS[i]),
-        "e_single_scattering": lambda i: dict(max_depth=2, water=VARIANT_WATERS[i]),
     }
     for v, kw in variants.items():
         for i, (lat, lon) in enumerate(RESERVED):
@@ -72,7 +77,17 @@ def jobs():
     return out
 
 
-def main(work: Path, smoke: bool = False) -> None:
+def render_all(work: Path) -> None:
+    """Render every sequence of the final set (resumable; no fitting, nothing looked at)."""
+    from render import render_sequence
+
+    for group, name, kw in jobs():
+        t0 = time.perf_counter()
+        render_sequence(work / group / name, **kw)
+        print(f"rendered {group}/{name}: {time.perf_counter() - t0:.0f} s", flush=True)
+
+
+def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
     from formats import write_json
     from render import render_sequence
 
@@ -83,7 +98,15 @@ def main(work: Path, smoke: bool = False) -> None:
         t0 = time.perf_counter()
         if smoke:
             kw = dict(kw, n_frames=4, size=16, spp=4)
-        render_sequence(folder, **kw)
+        if fit_only:
+            # Fit in job order as the renders finish (a parallel --render-only run), until DEADLINE_UTC.
+            while not (folder / "sequence.json").is_file() and time.time() < DEADLINE_UNIX:
+                time.sleep(5)
+            if not (folder / "sequence.json").is_file():
+                print(f"{name}: not rendered by the deadline; stopping", flush=True)
+                break
+        else:
+            render_sequence(folder, **kw)
         t_render = time.perf_counter() - t0
         r = evaluate_folder(folder)
         r.update(group=group, name=name, render_s=t_render,
@@ -106,14 +129,18 @@ def main(work: Path, smoke: bool = False) -> None:
                   "new": "inversion.sequence_fit.fit_sequence (defaults)", "rows": rows, "aggregates": agg}
         if not smoke:
             write_json(Path(__file__).resolve().parents[1] / "results/robust_analytic/report.json", report)
-    print(json.dumps(agg, indent=1))
+    if rows:
+        print(json.dumps(agg, indent=1))
 
 
 if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--smoke"]
+    args = [a for a in sys.argv[1:] if a not in ("--smoke", "--render-only", "--fit-only")]
     smoke = "--smoke" in sys.argv[1:]
+    if "--render-only" in sys.argv[1:]:
+        render_all(Path(args[0]))
+        sys.exit(0)
     if smoke and not args:
         import tempfile
 
         args = [tempfile.mkdtemp(prefix="robust_final_smoke_")]
-    main(Path(args[0]), smoke)
+    main(Path(args[0]), smoke, fit_only="--fit-only" in sys.argv[1:])

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import glob
 import os
 import shutil
 import tempfile
@@ -134,6 +135,7 @@ def ingest(raw_dir: str | os.PathLike, out: str | os.PathLike, *, timestamps_csv
     """
     opts = options or IngestOptions()
     out = Path(out)
+    _remove_stale_temporaries(out)
     _check_out(out, overwrite)
     frames = find_raw_frames(raw_dir, opts.input_kind)
     utc = frame_timestamps(frames, csv_path=timestamps_csv, name_pattern=name_pattern, utc_offset=utc_offset)
@@ -168,7 +170,8 @@ def ingest(raw_dir: str | os.PathLike, out: str | os.PathLike, *, timestamps_csv
     try:
         for p in reversed(created_parents):
             p.mkdir()
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-", dir=out.parent if str(out.parent) else "."))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.ingest-{os.getpid()}-",
+                                    dir=out.parent if str(out.parent) else "."))
         (tmp / "frames").mkdir()
         results = _process_all(frames, utc, opts, cal, tmp)
         circles = np.array([r.circle_raw for r in results])
@@ -264,13 +267,42 @@ def _process_all(frames: list[RawFrame], utc: np.ndarray, opts: IngestOptions,
     return results
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:      # someone else's live process
+        return True
+    return True
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Remove what a killed ingest into ``out`` left beside it (``.OUT.ingest-PID-*``, ``.OUT.old-PID-*``).
+
+    A temporary whose process still runs is another ingest at work and is
+    left alone; one without a PID in its name predates this scheme and is stale.
+    """
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        return
+    for kind in ("ingest", "old"):
+        for p in parent.glob(f".{glob.escape(out.name)}.{kind}-*"):
+            pid = p.name[len(f".{out.name}.{kind}-"):].split("-", 1)[0]
+            if p.is_dir() and not (pid.isdigit() and int(pid) != os.getpid() and _pid_alive(int(pid))):
+                if kind == "old" and (p / "seq").is_dir() and not out.exists():
+                    os.replace(p / "seq", out)      # killed between the two renames: restore the old output
+                shutil.rmtree(p, ignore_errors=True)
+
+
 def _move_into_place(tmp: Path, out: Path, overwrite: bool) -> None:
     """Rename the finished temporary folder onto ``out`` (replacing it if allowed)."""
     if out.is_dir():
         if any(out.iterdir()):
             if not overwrite:
                 raise OSError(f"{out}: folder appeared while ingesting and is not empty; nothing written")
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent if str(out.parent) else "."))
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-{os.getpid()}-",
+                                        dir=out.parent if str(out.parent) else "."))
             os.replace(out, old / "seq")
             try:
                 os.replace(tmp, out)

@@ -123,7 +123,14 @@ def timestamps_from_csv(csv_path: str | os.PathLike, frames: Sequence[RawFrame])
         lookup[f.key] = i
         lookup[f.paths[0].name] = i
     found: dict[int, tuple[np.datetime64, int]] = {}
-    with csv_path.open(newline="") as fh:
+    try:
+        csv_path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise ValueError(f"{csv_path}: not UTF-8 text; save the timestamp CSV as UTF-8 (Excel: 'CSV UTF-8')") from None
+    except OSError as exc:
+        raise OSError(f"{csv_path}: cannot read the timestamp CSV ({exc.strerror})") from None
+    # utf-8-sig: Excel's "CSV UTF-8" starts with a byte-order mark; plain UTF-8 reads the same.
+    with csv_path.open(newline="", encoding="utf-8-sig", errors="strict") as fh:
         for lineno, row in enumerate(csv.reader(fh), start=1):
             cells = [c.strip() for c in row]
             if not cells or not any(cells) or cells[0].startswith("#"):

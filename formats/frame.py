@@ -13,8 +13,11 @@ reads them.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -118,8 +121,38 @@ def write_frame(path: str | os.PathLike, stokes: np.ndarray, attrs: dict[str, An
         channels["mask"] = m.astype(np.float32)
     with atomic_path(path, suffix=".exr") as tmp:
         # OpenEXR.File mutates the dicts it is given: pass copies.
-        OpenEXR.File(dict(header), dict(channels)).write(str(tmp))
+        try:
+            with _c_stderr_captured():
+                OpenEXR.File(dict(header), dict(channels)).write(str(tmp))
+        except OSError:
+            raise
+        except Exception as exc:   # the binding raises bare exceptions when a write fails (full disk)
+            raise OSError(errno.EIO, f"{path}: cannot write the frame ({exc}); free some space or choose "
+                          "another output path") from None
     return path
+
+
+@contextlib.contextmanager
+def _c_stderr_captured():
+    """Capture what the OpenEXR C library prints on file descriptor 2 (it reports corrupt files there).
+
+    Yields a list that holds the captured text's lines after the block.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:            # no usable fd 2 (embedded interpreters): nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            lines.extend(ln.strip() for ln in tmp.read().decode("utf-8", "replace").splitlines() if ln.strip())
 
 
 def read_frame(path: str | os.PathLike) -> Frame:
@@ -140,12 +173,17 @@ def read_frame(path: str | os.PathLike) -> Frame:
     path = Path(path)
     if not path.is_file():
         raise MissingFileError(path, "frame file not found", "check the path or re-render the sequence")
+    if path.stat().st_size == 0:
+        raise InputError(path, "empty file, not a readable OpenEXR frame", "re-render or re-ingest it")
     try:
-        f = OpenEXR.File(str(path))
-        header = f.header()
-        chans = {k: np.asarray(v.pixels, dtype=np.float32) for k, v in f.channels().items()}
+        with _c_stderr_captured() as said:
+            f = OpenEXR.File(str(path))
+            header = f.header()
+            chans = {k: np.asarray(v.pixels, dtype=np.float32) for k, v in f.channels().items()}
     except Exception as exc:  # the binding raises bare exceptions on corrupt files
-        raise InputError(path, f"not a readable OpenEXR file ({exc})", "re-render or re-ingest it") from None
+        why = next((ln.split(": ", 1)[-1] for ln in said if "EXR_ERR" in ln), str(exc))
+        raise InputError(path, f"not a readable OpenEXR file, truncated or corrupt ({why})",
+                         "re-render or re-ingest it") from None
     if all(c in chans for c in STOKES_CHANNELS[:3]):
         names = [c for c in STOKES_CHANNELS if c in chans]
         stokes = np.stack([chans[c] for c in names], axis=-1)
@@ -154,7 +192,10 @@ def read_frame(path: str | os.PathLike) -> Frame:
 
         stokes = np.asarray(stokes_from_analyzers(*(chans[c] for c in ANALYZER_CHANNELS)), dtype=np.float32)
     else:
-        raise InputError(path, f"frame needs channels S0,S1,S2 or I0,I45,I90,I135 (has {sorted(chans)})")
+        analyzers = not any(c in chans for c in STOKES_CHANNELS) and any(c in chans for c in ANALYZER_CHANNELS)
+        missing = [c for c in (ANALYZER_CHANNELS if analyzers else STOKES_CHANNELS[:3]) if c not in chans]
+        raise InputError(path, f"missing channel {', '.join(missing)} (has {', '.join(sorted(chans)) or 'none'}); "
+                         "a frame needs S0,S1,S2 or I0,I45,I90,I135", "re-render or re-ingest it")
     attrs = {k: v for k, v in header.items() if k not in _STRUCTURAL}
     if "utc" in attrs:
         try:

@@ -24,6 +24,7 @@ import numpy as np
 from formats.atomic import write_json
 from formats.errors import InputError, MissingFileError, read_json
 from formats.frame import Frame, read_frame, write_frame
+from formats.usable import check_frame_path, check_usable_frame
 from physics.fisheye import FisheyeCamera
 from physics.utc import format_utc, parse_utc
 
@@ -31,6 +32,8 @@ __all__ = ["SEQUENCE_FILE", "Sequence", "frame_filename", "read_sequence", "writ
            "write_sequence_json"]
 
 SEQUENCE_FILE = "sequence.json"
+# Camera fields that must be plain finite numbers.
+_CAMERA_NUMBERS = ("fov_deg", "cx", "cy", "radius_px", "height", "width")
 
 
 @dataclasses.dataclass
@@ -52,8 +55,11 @@ class Sequence:
         fr.attrs["utc"] = format_utc(self.utc[i])
         return fr
 
-    def load(self) -> tuple[np.ndarray, np.ndarray | None]:
+    def load(self, check: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         """All frames as one array.
+
+        ``check=True`` also refuses unusable frames (:func:`formats.usable.check_usable_frame`):
+        what an estimator asks for; a plain read returns what is on disk.
 
         Returns
         -------
@@ -61,6 +67,9 @@ class Sequence:
         masks : bool [N, H, W] or None when no frame has a mask
         """
         frames = [self.frame(i) for i in range(len(self))]
+        if check:
+            for f in frames:
+                check_usable_frame(f.stokes, f.mask, f.path)
         shapes = {f.stokes.shape for f in frames}
         if len(shapes) != 1:
             detail = ", ".join(f"{f.path.name} {f.stokes.shape[:2]}" for f in frames[:4])
@@ -77,14 +86,18 @@ class Sequence:
 def read_sequence(folder: str | os.PathLike) -> Sequence:
     """Read and validate ``sequence.json`` in ``folder``.
 
-    Checks: the file parses; every frame entry has ``file`` and a zoned
-    ``utc``; times strictly increase; every file exists. Frame sizes are
+    Checks: the file parses; every frame entry has ``file`` (inside the
+    folder) and a zoned ``utc`` in the supported range; no two frames share
+    a time and times increase; every file exists; the camera block has
+    numeric fields. Frame sizes and values (:mod:`formats.usable`) are
     checked when frames are loaded.
     """
     root = Path(folder)
     meta_path = root / SEQUENCE_FILE
     if root.is_file() and root.suffix.lower() == ".json":
         meta_path, root = root, root.parent
+    if not root.exists():
+        raise MissingFileError(root, "sequence folder not found (no sequence.json to read)", "check the path")
     if not meta_path.is_file():
         raise MissingFileError(meta_path, "no sequence.json", "a sequence folder needs one (docs/design.md: formats)")
     meta = read_json(meta_path, "sequence.json")
@@ -101,11 +114,17 @@ def read_sequence(folder: str | os.PathLike) -> Sequence:
             stamps.append(parse_utc(e["utc"])[()])
         except ValueError as exc:
             raise InputError(meta_path, f"frames[{i}]: {exc}") from None
+        check_frame_path(root, e["file"], meta_path, i)
         if not (root / e["file"]).is_file():
             raise MissingFileError(meta_path, f"frames[{i}] file {e['file']!r} not found", "fix the entry or restore the file")
         files.append(str(e["file"]))
     utc = np.array(stamps, dtype="datetime64[ns]")
-    bad = np.nonzero(np.diff(utc.astype("int64")) <= 0)[0]
+    same = np.nonzero(np.diff(utc.astype("int64")) == 0)[0]
+    if same.size:
+        j = int(same[0])
+        raise InputError(meta_path, f"frames[{j + 1}] has the same utc as frames[{j}] ({format_utc(utc[j])})",
+                         "every frame needs its own time; drop the duplicate")
+    bad = np.nonzero(np.diff(utc.astype("int64")) < 0)[0]
     if bad.size:
         j = int(bad[0])
         raise InputError(meta_path, f"timestamps out of order at frames[{j + 1}] "
@@ -113,10 +132,16 @@ def read_sequence(folder: str | os.PathLike) -> Sequence:
     cam = meta.get("camera")
     if not isinstance(cam, dict):
         raise InputError(meta_path, "missing 'camera' block (projection, fov_deg, cx, cy, radius_px)")
+    for key, v in cam.items():
+        if key in _CAMERA_NUMBERS and v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                       or not np.isfinite(v)):
+            raise InputError(meta_path, f"'camera.{key}' must be a number (got {v!r})", "fix the camera block")
+    first = read_frame(root / files[0])      # its own errors name the frame, not the camera block
+    h, w = first.shape
     try:
-        first = read_frame(root / files[0])
-        h, w = first.shape
-        camera = FisheyeCamera.from_dict({k: v for k, v in cam.items() if k not in ("height", "width")},
+        # JSON has no int/float distinction: the camera takes floats.
+        camera = FisheyeCamera.from_dict({k: (float(v) if k in _CAMERA_NUMBERS and v is not None else v)
+                                          for k, v in cam.items() if k not in ("height", "width")},
                                          height=h, width=w)
     except (TypeError, ValueError) as exc:
         raise InputError(meta_path, f"bad 'camera' block: {exc}") from None

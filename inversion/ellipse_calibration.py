@@ -43,7 +43,7 @@ __all__ = ["CALIBRATION_FACTOR", "MISMATCH_CHI2", "MISMATCH_LAG1", "CalibratedEl
            "residual_lag1"]
 
 #: Global ellipse-axis factor k, chosen on the development worlds of bench/coverage.py (never the reported ones).
-CALIBRATION_FACTOR = 1.0
+CALIBRATION_FACTOR = 2.0
 #: Robust reduced χ² above which the residual scatter says the sigmas (or the model) are wrong.
 MISMATCH_CHI2 = 9.0
 #: Lag-1 residual correlation above which the residuals are systematic rather than noise.

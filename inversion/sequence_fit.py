@@ -18,11 +18,16 @@ Modelled Stokes (S1, S2) per pixel::
     S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h)
 
 Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ). The fit
+starts from today's pure-water frame fit (grid search, two starts) and
 alternates (block coordinate descent, each block an optimistix
 Levenberg–Marquardt with ``throw=False``): frames given θ (the vmapped,
-robust frame kernel of :mod:`inversion.frame_fit`, the first time from its
-grid search, later warm-started), then θ given the frames (all usable
-frames' residuals stacked, plus weak Gaussian priors). No water type, no
+robust frame kernel of :mod:`inversion.frame_fit`, warm-started), then θ
+given the frames (up to ``NUISANCE_FRAMES`` usable frames' residuals
+stacked, plus weak Gaussian priors), ``rounds`` times, and a last frame
+pass with the loss-scale refinement and the uncertainties. Two rounds do
+not reach the joint optimum (block descent converges slowly along the
+elevation–sky-ratio valley); that under-fitting of θ is what held up on
+renders with multiple scattering (see ``joint``). No water type, no
 truth and no render enter: θ is fitted from the frames alone.
 
 Priors (the physically plausible range of each nuisance, as bounds through
@@ -164,10 +169,91 @@ class SequenceFit:
         return {"nuisances": dict(self.nuisances), "history": list(self.history), "frames": self.frames.rows()}
 
 
+def _joint_residuals(camera, model, loss):
+    """Residuals of the joint problem z = (θ [4], y₁ … y_N [N, 2]) with a block-sparse central-difference JVP.
+
+    Frame i's residuals depend on y_i and θ only, so the Jacobian is computed
+    per frame (12 model evaluations: ±ε on 2 + 4 coordinates) instead of
+    densely over all 4 + 2N coordinates; under ``jax.linearize`` (what the
+    optimistix solver does) it is computed once per step and the tangent map
+    is a contraction.
+    """
+    def frame_res(yi, t, ui, wi, si, sky):
+        u_m, _ = model.unit(_elevation_of(yi[0]), yi[1], camera, (t, sky))
+        return _pixel_residuals(u_m, ui, wi, si, loss).reshape(-1)
+
+    def split(z, n):
+        return z[:4], z[4:].reshape(n, 2)
+
+    def primal(z, args):
+        u_obs, w, scale, sky, t0 = args
+        t, y = split(z, u_obs.shape[0])
+        r = jax.vmap(frame_res, in_axes=(0, None, 0, 0, 0, None))(y, t, u_obs, w, scale, sky)
+        return jnp.concatenate([r.reshape(-1), (t - t0) / PRIOR_LOGIT_SIGMA])
+
+    @jax.custom_jvp
+    def residuals(z, args):
+        return primal(z, args)
+
+    @residuals.defjvp
+    def _jvp(primals, tangents):
+        z, args = primals
+        dz = tangents[0]
+        u_obs, w, scale, sky, t0 = args
+        n = u_obs.shape[0]
+        t, y = split(z, n)
+        dt, dy = split(dz, n)
+        eps = 1e-5 if z.dtype == jnp.float64 else 3e-3
+        basis = jnp.eye(6, dtype=z.dtype) * eps                        # (y0, y1, t0..t3)
+
+        def frame_jac(yi, ui, wi, si):
+            pts = jnp.concatenate([basis, -basis])
+            vals = jax.vmap(lambda d: frame_res(yi + d[:2], t + d[2:], ui, wi, si, sky))(pts)
+            return (vals[:6] - vals[6:]) / (2.0 * eps)                 # [6, 2P]
+
+        jac = jax.vmap(frame_jac)(y, u_obs, w, scale)                  # [N, 6, 2P]
+        d = jnp.concatenate([dy, jnp.broadcast_to(dt, (n, 4))], axis=1)  # [N, 6]
+        out = jnp.einsum("nk,nkp->np", d, jac).reshape(-1)
+        return primal(z, args), jnp.concatenate([out, dt / PRIOR_LOGIT_SIGMA])
+
+    return residuals
+
+
 @functools.lru_cache(maxsize=8)
-def _nuisance_solver(camera, model, loss, max_steps):
-    """The jitted nuisance LM for one camera, model and loss (compiled once, reused by every sequence)."""
-    res = _nuisance_residuals(camera, model, loss)
+def _joint_solver(camera, model, loss, max_steps):
+    """The jitted joint LM over (θ, frame subset's y) for one camera, model and loss (compiled once)."""
+    res = _joint_residuals(camera, model, loss)
+
+    @jax.jit
+    def solve(z, args):
+        tol = 1e-6
+        sol = optx.least_squares(res, optx.LevenbergMarquardt(rtol=tol, atol=tol), z, args=args,
+                                 max_steps=max_steps, throw=False)
+        r = res(sol.value, args)
+        return sol.value, 0.5 * jnp.sum(r * r), sol.result == optx.RESULTS.successful
+
+    return solve
+
+
+def _fixed_frame_residuals(camera, model, loss):
+    """Stacked robust residuals of frames at fixed (e, h), as a function of θ (plus the priors)."""
+    def plain(t, args):
+        y, u_obs, w, scale, sky, t0 = args
+
+        def one(yi, ui, wi, si):
+            u_m, _ = model.unit(_elevation_of(yi[0]), yi[1], camera, (t, sky))
+            return _pixel_residuals(u_m, ui, wi, si, loss).reshape(-1)
+
+        r = jax.vmap(one)(y, u_obs, w, scale).reshape(-1)
+        return jnp.concatenate([r, (t - t0) / PRIOR_LOGIT_SIGMA])
+
+    return central_difference_jvp(plain)
+
+
+@functools.lru_cache(maxsize=8)
+def _alternate_solver(camera, model, loss, max_steps):
+    """The jitted θ-only LM (frames held at their current estimates), compiled once."""
+    res = _fixed_frame_residuals(camera, model, loss)
 
     @jax.jit
     def solve(t, args):
@@ -180,35 +266,28 @@ def _nuisance_solver(camera, model, loss, max_steps):
     return solve
 
 
-def _nuisance_residuals(camera, model, loss):
-    """Stacked robust residuals of all frames at fixed (e, h), as a function of θ (plus priors)."""
-    def plain(t, args):
-        y, u_obs, w, scale, keep, sky, t0 = args
-
-        def one(yi, ui, wi, si, ki):
-            u_m, _ = model.unit(_elevation_of(yi[0]), yi[1], camera, (t, sky))
-            return (_pixel_residuals(u_m, ui, wi, si, loss) * ki).reshape(-1)
-
-        r = jax.vmap(one)(y, u_obs, w, scale, keep).reshape(-1)
-        return jnp.concatenate([r, (t - t0) / PRIOR_LOGIT_SIGMA])
-
-    return central_difference_jvp(plain)
-
-
-def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, max_steps=30):
+def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=False, max_steps=40):
+    """θ given up to ``NUISANCE_FRAMES`` usable frames: frames held fixed (alternation) or fitted jointly."""
     idx = np.flatnonzero(keep)
     idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, min(NUISANCE_FRAMES, idx.size))).astype(int))]
     u_obs, w, _, _, _ = jax.vmap(_observed)(jnp.asarray(sb[idx]), jnp.asarray(ub[idx]))
-    args = (jnp.asarray(out["y"][idx]), u_obs, w, jnp.asarray(out["scale"][idx]),
-            jnp.ones(idx.size, u_obs.dtype), sky, jnp.asarray(t0, u_obs.dtype))
-    value, cost, ok = _nuisance_solver(cam_b, model, loss, int(max_steps))(jnp.asarray(t, u_obs.dtype), args)
+    scale = jnp.asarray(out["scale"][idx], u_obs.dtype)
+    y = jnp.asarray(out["y"][idx], u_obs.dtype)
+    t0 = jnp.asarray(t0, u_obs.dtype)
+    if joint:
+        z = jnp.concatenate([jnp.asarray(t, u_obs.dtype), y.reshape(-1)])
+        value, cost, ok = _joint_solver(cam_b, model, loss, int(max_steps))(z, (u_obs, w, scale, sky, t0))
+        value = value[:4]
+    else:
+        value, cost, ok = _alternate_solver(cam_b, model, loss, int(max_steps))(
+            jnp.asarray(t, u_obs.dtype), (y, u_obs, w, scale, sky, t0))
     return np.asarray(value), float(cost), bool(ok)
 
 
 def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_WATER,
                  fit_size: Integral | None = DEFAULT_FIT_SIZE, loss: str = "cauchy",
                  aop_scale_deg: Real = DEFAULT_AOP_SCALE_DEG, rounds: Integral = DEFAULT_ROUNDS,
-                 max_steps: Integral = 60, nuisances: dict | None = None) -> SequenceFit:
+                 max_steps: Integral = 60, nuisances: dict | None = None, joint: bool = False) -> SequenceFit:
     """Fit every frame's sun elevation and heading with water and sky nuisances shared by the sequence.
 
     Parameters
@@ -226,6 +305,12 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
         Alternations (nuisances | frames) after the first frame fit; 0 keeps the priors' centres.
     nuisances : dict, optional
         Fix the nuisances to these values (``NUISANCES`` keys) instead of fitting them.
+    joint : bool
+        Fit θ jointly with the frames' (e, h) in each nuisance step instead of
+        holding the frames fixed. Joint steps converge in one round on data
+        the model describes exactly, but on renders with multiple scattering
+        (which the model leaves out) they moved the elevations further from
+        the truth than the alternation (development set), so it is off.
 
     Returns
     -------
@@ -259,7 +344,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
         if keep.sum() < 2:
             t = t0.copy()
             continue
-        t, cost, ok = _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0)
+        t, cost, ok = _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint)
         history[-1].update(nuisance_cost=cost, nuisance_converged=ok)
     fitted = dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t))))))
     return SequenceFit(frame_fit_result(out, cam_b), fitted, history)

@@ -35,9 +35,11 @@ from physics.stokes import (IMX250MZR_LAYOUT, analyzers_from_stokes, aop_deg, ap
                             stokes_from_analyzers)
 from physics.trajectory import ARCS, Daylight, SunTrajectory, daylight, elevation_curve, sun_trajectory
 from physics.time_scales import tai_minus_utc_s, ut1_minus_utc_s
-from physics.utc import format_utc, parse_utc, split_days_since_j2000
+from physics.utc import (SUPPORTED_UTC, VERIFIED_UTC, UnverifiedTimeWarning, format_utc, parse_utc,
+                         split_days_since_j2000)
+from physics.waves import cox_munk_mean_square_slope
 
-__all__ = ["add_shot_noise", "aop_shot_noise_sigma_deg", "refracted_sun", "surface_normal", "SunTermsGrid",
+__all__ = ["SUPPORTED_UTC", "VERIFIED_UTC", "UnverifiedTimeWarning", "cox_munk_mean_square_slope", "add_shot_noise", "aop_shot_noise_sigma_deg", "refracted_sun", "surface_normal", "SunTermsGrid",
            "SunTimeTerms", "solar_declination_deg", "sun_elevation_azimuth", "sun_position", "sun_time_terms",
            "configure_astropy_offline", "sun_position_astropy", "FisheyeCamera", "azimuth_from_image_phi",
            "image_phi_from_azimuth", "pixel_polar", "fresnel_amplitudes", "fresnel_reflectance",

@@ -8,7 +8,10 @@ Errors: bad input -- :class:`formats.InputError`, and the ``ValueError`` /
 message naming the file or argument -- is printed as that one line on stderr
 with exit status 2. Anything else is a bug in polargeo: a short "internal
 error, please report" line and exit status 1. ``--debug`` (or
-``POLARGEO_DEBUG=1``) shows the traceback instead, for either.
+``POLARGEO_DEBUG=1``) shows the traceback instead, for either. A usage
+error (unknown option, a value of the wrong type) is one line too, exit 2.
+polargeo's own warnings (:class:`physics.utc.UnverifiedTimeWarning`) are
+one ``polargeo: warning:`` line on stderr each, every distinct message once.
 """
 
 from __future__ import annotations
@@ -17,10 +20,12 @@ import importlib
 import os
 import pkgutil
 import sys
+import warnings
 
 import typer
 from typer._click import exceptions as _click_exc
 
+from physics.utc import UnverifiedTimeWarning
 from polargeo import commands as _commands
 
 app = typer.Typer(
@@ -47,7 +52,19 @@ def _debugging() -> bool:
 
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip()
+    if isinstance(exc, OSError) and exc.strerror and exc.filename is None:
+        text = exc.strerror.strip()          # OSError(errno, message): the message, without "[Errno N]"
     return text.splitlines()[0] if text else type(exc).__name__
+
+
+_shown: set[str] = set()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    text = _first_line(Warning(message))
+    if text not in _shown:                  # the same warning from several call sites: once
+        _shown.add(text)
+        print(f"polargeo: warning: {text}", file=sys.stderr)
 
 
 def _register_all() -> None:
@@ -63,10 +80,21 @@ _register_all()
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the process exit status."""
+    _shown.clear()
     try:
-        rv = app(args=argv, standalone_mode=False)
+        with warnings.catch_warnings():
+            # Only polargeo's own warnings reach the user, one line each; library chatter stays out.
+            warnings.simplefilter("ignore")
+            warnings.filterwarnings("default", category=UnverifiedTimeWarning)
+            warnings.showwarning = _show_warning
+            rv = app(args=argv, standalone_mode=False)
     except _click_exc.ClickException as exc:
-        exc.show()
+        if _debugging():
+            raise
+        hint = ""
+        if isinstance(exc, _click_exc.UsageError) and exc.ctx is not None:
+            hint = f" (see `{exc.ctx.command_path} --help`)"
+        print(f"polargeo: error: {_first_line(Warning(exc.format_message()))}{hint}", file=sys.stderr)
         sys.exit(exc.exit_code)
     except typer.Abort:
         print("polargeo: aborted", file=sys.stderr)

@@ -115,6 +115,7 @@ def run_demo(out: str | Path = "demo_out", *, site: str = "florida_keys", day: s
     geojson = write_geojson(out / "estimate.geojson", result)
     truth_elev = np.asarray(sun_position(result.curve.utc, s.lat, s.lon)[0], dtype=float)
     g = result.geolocation
+    e = g.ellipse if result.calibration is None else result.calibration.ellipse   # the reported (calibrated) ellipse
     label = "corrected" if correction is not None else "no correction"
     plot = plot_curve(out / "elevation_curve.png", result, truth_elev,
                       f"{s.label}, {day}, {water} water ({label}): error {result.error_km:.0f} km, "
@@ -122,7 +123,7 @@ def run_demo(out: str | Path = "demo_out", *, site: str = "florida_keys", day: s
     return DemoResult(site=site, water=water, day=day, sequence=seq_dir, geojson=geojson, plot=plot,
                       truth_lat=s.lat, truth_lon=s.lon, lat=g.lat_deg, lon=g.lon_deg,
                       error_km=float(result.error_km), elevation_rmse_deg=float(result.elevation_rmse_deg),
-                      sigma_ns_km=float(g.ellipse.sigma_ns_km), sigma_ew_km=float(g.ellipse.sigma_ew_km),
+                      sigma_ns_km=float(e.sigma_ns_km), sigma_ew_km=float(e.sigma_ew_km),
                       correction=None if correction is None else str(correction),
                       uncorrected_error_km=None if correction is None else float(plain.error_km),
                       uncorrected_elevation_rmse_deg=None if correction is None else

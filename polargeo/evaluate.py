@@ -126,6 +126,8 @@ def _cached_estimate(folder: Path, name: str, key: str, compute: Callable[[], Es
         except (InputError, OSError, KeyError, TypeError):
             pass
     est = compute()
+    if est.status.startswith("internal error"):
+        return est                                  # a bug is not cached: a fixed estimator reruns
     d = dataclasses.asdict(est)
     d["utc"] = None if est.utc is None else [str(t) for t in np.asarray(est.utc, "datetime64[ns]")]
     d["elevation_deg"] = None if est.elevation_deg is None else [None if not np.isfinite(v) else float(v)
@@ -133,6 +135,17 @@ def _cached_estimate(folder: Path, name: str, key: str, compute: Callable[[], Es
     d["flags"] = list(est.flags)
     write_json(path, {"key": key, "estimate": d})
     return est
+
+
+def _guarded(name: str, folder: Path, checkpoint: Path | None) -> Estimate:
+    """:func:`run_estimator`, with a bug in one estimator recorded in its row instead of ending the run."""
+    try:
+        return run_estimator(name, folder, checkpoint)
+    except InputError:
+        raise
+    except Exception as exc:        # noqa: BLE001 - reported in the row (status) and by the command
+        text = (str(exc).strip().splitlines() or [""])[0]
+        return Estimate(status=f"internal error ({type(exc).__name__}: {text})")
 
 
 def _true_elevation(utc: np.ndarray, lat: float, lon: float) -> np.ndarray:
@@ -274,7 +287,7 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
         if not ESTIMATORS[n].learned or use is not None:
             t0 = time.perf_counter()
             key = json.dumps([n, _file_digest(use), code])
-            est = _cached_estimate(f, n, key, lambda: run_estimator(n, f, use))
+            est = _cached_estimate(f, n, key, lambda: _guarded(n, f, use))
             if note:
                 est = dataclasses.replace(est, flags=est.flags + note)
             rows.append(_row(protocol, s, n, est, time.perf_counter() - t0))
@@ -285,7 +298,8 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
         raise InputError("--estimators", f"{protocol}: no estimator could run on these sequences",
                          "give a checkpoint that excludes the test sites, or include the analytic estimators")
     ck_digest = _file_digest(ckpt)
-    settings = {"protocol": protocol, "days": int(days), **dataclasses.asdict(config),
+    settings = {"protocol": protocol, **({} if protocol == "worlds" else {"days": int(days)}),
+                **dataclasses.asdict(config),
                 "sites": sorted({s.site for s in specs}), "variants": sorted({s.variant for s in specs}),
                 "checkpoint": None if ckpt is None else str(ckpt), "checkpoint_sha256_16": ck_digest,
                 "cache": str(cache)}
@@ -302,7 +316,7 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
 
 
 #: Training inside evaluate (``train_missing``): sized for a 2-core CPU (minutes); scale with ``train_steps``.
-SMALL_TRAINING = {"steps": 300, "batch_size": 8, "warmup": 20, "val_every": 100, "val_sequences": 16,
+SMALL_TRAINING = {"steps": 300, "batch_size": 8, "warmup_steps": 20, "val_every": 100, "val_sequences": 16,
                   "ckpt_every": 50, "log_every": 25}
 SMALL_MODEL = {"image_size": 32, "d_model": 64, "n_layers": 2, "n_heads": 4}
 

@@ -105,7 +105,8 @@ def site_map_figure(path, site: str, lat_true: float, lon_true: float,
     names = list(estimates)
     colours = _colours(names)
     radii = [r for r in median_km.values() if r is not None and math.isfinite(r)]
-    half_lat = float(np.clip(1.35 * max(radii + [150.0]) / 111.0, 3.0, 85.0))
+    # Sized by the median circle: the best methods' circles stay visible, the worst may leave the map.
+    half_lat = float(np.clip(1.35 * max(float(np.median(radii)) if radii else 0.0, 150.0) / 111.0, 3.0, 85.0))
     coslat = max(math.cos(math.radians(lat_true)), 0.15)
     half_lon = float(min(half_lat / coslat, 180.0))
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
@@ -119,13 +120,18 @@ def site_map_figure(path, site: str, lat_true: float, lon_true: float,
         r = median_km.get(e)
         if r is not None and math.isfinite(r) and r > 0:
             la, lo = error_circle(lat_true, lon_true, r)
-            ax.plot(lo, la, color=c, linewidth=1.6, zorder=4, label=f"{e}: median {r:.0f} km")
+            beyond = " (beyond the map)" if r / 111.0 > half_lat else ""
+            ax.plot(lo, la, color=c, linewidth=1.6, zorder=4, label=f"{e}: median {r:.0f} km{beyond}")
         else:
             ax.plot([], [], color=c, label=f"{e}: no estimate")
     ax.plot([lon_true], [lat_true], marker="*", markersize=13, color="k", zorder=5, linestyle="none", label="truth")
     ax.set_xlim(lon_true - half_lon, lon_true + half_lon)
     ax.set_ylim(max(lat_true - half_lat, -90.0), min(lat_true + half_lat, 90.0))
     ax.set_aspect(1.0 / coslat)
+    from matplotlib.ticker import FuncFormatter
+
+    # Longitudes are unwrapped around the site; label them in [-180, 180).
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{(x + 180.0) % 360.0 - 180.0:g}"))
     ax.set_xlabel("longitude [°]")
     ax.set_ylabel("latitude [°]")
     ax.set_facecolor("#f4f8fb")

@@ -29,6 +29,8 @@ METHODS = ("analytic",)
 #: mismatch; the solver rescales the whole curve from its residuals anyway.
 DEFAULT_SIGMA_FLOOR_DEG = 0.5
 MIN_FRAMES = 3
+#: Below this largest degree of polarization in every frame there is no sky pattern to fit (night).
+NO_SIGNAL_DOLP = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,9 +67,20 @@ def fit_sequence(folder, *, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, co
     from formats import read_sequence
 
     seq = read_sequence(folder)
-    stokes, masks = seq.load()                 # ValueError for frames of different sizes
+    stokes, masks = seq.load(check=True)       # InputError for unusable frames or different sizes
+    _require_signal(stokes, masks, seq.root)
     fit = fit_frames(stokes, seq.camera, masks, **(fit_options or {}))
     return seq, _curve(seq.utc, fit, sigma_floor_deg, correction, water)
+
+
+def _require_signal(stokes, masks, where) -> None:
+    """Refuse, before fitting, a stack in which no frame is polarized at all (night or unlit)."""
+    from formats.errors import InputError
+    from formats.usable import max_polarized_fraction
+
+    if max_polarized_fraction(stokes, masks) < NO_SIGNAL_DOLP:
+        raise InputError(where, "no frame carries a polarization signal (degree of polarization ~0 everywhere: "
+                         "night, overcast or occluded frames only); nothing to locate")
 
 
 def fit_loaded_frames(frames, *, fov_deg: float = 185.0):
@@ -101,8 +114,11 @@ def fit_frame_files(paths, *, fov_deg: float = 185.0, sigma_floor_deg: float = D
                     correction=None, water: str | None = None):
     """Fit single frame files (camera: centred equidistant fisheye of ``fov_deg``): ElevationCurve."""
     from formats import read_frame
+    from formats.usable import check_usable_frame
 
     frames = [read_frame(p).without_truth() for p in paths]
+    for f in frames:
+        check_usable_frame(f.stokes, f.mask, f.path)
     fit = fit_loaded_frames(frames, fov_deg=fov_deg)
     return _curve(_frame_times(frames), fit, sigma_floor_deg, correction, water)
 
@@ -141,15 +157,24 @@ class LocateResult:
     elevation_rmse_deg: float | None
     correction: dict[str, Any] | None
     source: str
+    calibration: Any = None         # inversion.ellipse_calibration.CalibratedEllipse
 
     def to_geojson(self) -> dict[str, Any]:
         """RFC 7946 Feature: Point [lon, lat] (WGS84) with the docs/design.md properties."""
         g = self.geolocation
+        c = self.calibration
+        e = g.ellipse if c is None else c.ellipse
         props = {
             "method": self.method, "lat": g.lat_deg, "lon": g.lon_deg,
-            "sigma_ns_km": finite_or_none(g.ellipse.sigma_ns_km), "sigma_ew_km": finite_or_none(g.ellipse.sigma_ew_km),
-            "semi_major_km": finite_or_none(g.ellipse.semi_major_km), "semi_minor_km": finite_or_none(g.ellipse.semi_minor_km),
-            "orientation_deg": finite_or_none(g.ellipse.orientation_deg),
+            "sigma_ns_km": finite_or_none(e.sigma_ns_km), "sigma_ew_km": finite_or_none(e.sigma_ew_km),
+            "semi_major_km": finite_or_none(e.semi_major_km), "semi_minor_km": finite_or_none(e.semi_minor_km),
+            "orientation_deg": finite_or_none(e.orientation_deg),
+            "ellipse_inflation": None if c is None else finite_or_none(c.inflation, 3),
+            "solver_sigma_ns_km": finite_or_none(g.ellipse.sigma_ns_km),
+            "solver_sigma_ew_km": finite_or_none(g.ellipse.sigma_ew_km),
+            "model_mismatch": None if c is None else c.model_mismatch,
+            "mismatch_reasons": [] if c is None else list(c.reasons),
+            "residual_lag1": None if c is None else finite_or_none(c.residual_lag1, 3),
             "crlb_sigma_ns_km": finite_or_none(g.crlb_ellipse.sigma_ns_km),
             "crlb_sigma_ew_km": finite_or_none(g.crlb_ellipse.sigma_ew_km),
             "error_km": self.error_km, "elevation_rmse_deg": self.elevation_rmse_deg,
@@ -200,8 +225,11 @@ def locate_sequence(folder, *, method: str = "analytic", correction=None, water:
     from inversion.geolocate import geolocate
     from physics.geodesy import geodesic_distance_km
 
+    from inversion.ellipse_calibration import calibrate_geolocation
+
     if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}: available {', '.join(METHODS)}")
+        raise ValueError(f"--method {method!r}: unknown method; available {', '.join(METHODS)}")
+    check_locate_options(sigma_floor_deg=sigma_floor_deg, region=region)
     corr = _load_correction(correction)
     seq, curve = fit_sequence(folder, sigma_floor_deg=sigma_floor_deg, correction=corr, water=water)
     n_used = int(curve.used.sum())
@@ -228,7 +256,27 @@ def locate_sequence(folder, *, method: str = "analytic", correction=None, water:
     prov = None if corr is None else {"water_requested": water, "water_curve": curve.water or "pooled",
                                       **corr.provenance}
     return LocateResult(method=method, geolocation=geo, curve=curve, error_km=error_km,
-                        elevation_rmse_deg=rmse, correction=prov, source=str(seq.root))
+                        elevation_rmse_deg=rmse, correction=prov, source=str(seq.root),
+                        calibration=calibrate_geolocation(geo))
+
+
+def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, region=None) -> None:
+    """Refuse bad locate options before any file is read (one-line :class:`formats.InputError`)."""
+    import math
+
+    from formats.errors import InputError
+
+    if not (math.isfinite(sigma_floor_deg) and sigma_floor_deg >= 0):
+        raise InputError("--sigma-floor", f"must be a finite angle >= 0 [°] (got {sigma_floor_deg})")
+    if region is not None:
+        lat0, lat1, lon0, lon1 = region
+        if not all(math.isfinite(v) for v in region):
+            raise InputError("--region", "values must be finite numbers")
+        if not (-90 <= lat0 < lat1 <= 90):
+            raise InputError("--region", f"need -90 <= lat_min < lat_max <= 90 (got lat {lat0}, {lat1})",
+                             "give lat_min,lat_max,lon_min,lon_max")
+        if not (-180 <= lon0 <= 360 and -180 <= lon1 <= 360):
+            raise InputError("--region", f"longitudes must lie in [-180, 360] (got {lon0}, {lon1})")
 
 
 def mismatch_pairs(paths, *, fov_deg: float = 185.0):
@@ -283,5 +331,5 @@ def write_geojson(path, result: LocateResult) -> Path:
     return path
 
 
-__all__ = ["ElevationCurve", "LocateResult", "fit_frame_files", "fit_loaded_frames", "fit_sequence", "locate_sequence",
+__all__ = ["ElevationCurve", "LocateResult", "check_locate_options", "fit_frame_files", "fit_loaded_frames", "fit_sequence", "locate_sequence",
            "mismatch_pairs", "train_correction", "write_geojson", "METHODS", "DEFAULT_SIGMA_FLOOR_DEG"]

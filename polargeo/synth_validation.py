@@ -43,6 +43,32 @@ def aop_rms_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.sqrt(np.mean(d[m] ** 2)))) if m.any() else float("nan")
 
 
+def _pattern(a: np.ndarray, sigma_px: float):
+    """The linear-polarization field DoLP·(cos 2θ, sin 2θ), Gaussian-smoothed over the defined pixels."""
+    from scipy.ndimage import gaussian_filter
+
+    m = (np.hypot(a[0], a[1]) > 0.5).astype(np.float64)
+    den = gaussian_filter(m, sigma_px, mode="constant")
+    q = [np.where(m > 0, gaussian_filter(a[2] * a[k] * m, sigma_px, mode="constant") / np.maximum(den, 1e-12), 0.0)
+         for k in (0, 1)]
+    return q[0], q[1], m > 0
+
+
+def pattern_rms_deg(a: np.ndarray, b: np.ndarray, sigma_px: float = 2.0) -> float:
+    """DoLP-weighted RMS AoP difference [°] of the smoothed polarization patterns.
+
+    Per-pixel render and sensor noise is removed by smoothing the field
+    DoLP·(cos 2θ, sin 2θ) (Gaussian, ``sigma_px``); pixels weigh by the
+    smaller of the two DoLPs, so nearly unpolarized pixels (AoP undefined)
+    do not dominate. This is the pattern the elevation is read from.
+    """
+    qa1, qa2, ma = _pattern(a, sigma_px)
+    qb1, qb2, mb = _pattern(b, sigma_px)
+    w = np.minimum(np.hypot(qa1, qa2), np.hypot(qb1, qb2)) * (ma & mb)
+    d = 0.5 * np.angle(np.exp(1j * (np.arctan2(qa2, qa1) - np.arctan2(qb2, qb1))))
+    return float(np.degrees(np.sqrt(np.sum(w * d ** 2) / np.sum(w)))) if w.sum() > 0 else float("nan")
+
+
 def _build_config(lib: Library):
     from render.library_build import BuildConfig
 
@@ -109,33 +135,41 @@ def validate_synth(library: str | Path, out_dir: str | Path, figure: str | Path 
         row = {"elevation_deg": el, "heading_deg": heading, "sun_azimuth_deg": az, "world_site": site,
                "world": world.to_dict(), "chosen_elevation_deg": float(pool.elevation_deg[j]),
                "chosen_site": pool.sites[int(pool.site_index[j])], "rotation_deg": float(delta % 360.0),
-               "spliced_rms_deg": aop_rms_deg(spliced, ref)}
+               "spliced_rms_deg": aop_rms_deg(spliced, ref), "spliced_pattern_deg": pattern_rms_deg(spliced, ref)}
         # Every comparison is against an independent render (its own seed), so each carries the
         # same noise floor as the spliced frame does.
         for k, d in enumerate((-5.0, -2.0, 2.0, 5.0)):
             if 0.5 < el + d <= 90.0:
-                row[f"elev{d:+.0f}_rms_deg"] = aop_rms_deg(render(el + d, heading, s0 + 1 + k), ref)
+                other = render(el + d, heading, s0 + 1 + k)
+                row[f"elev{d:+.0f}_rms_deg"] = aop_rms_deg(other, ref)
+                row[f"elev{d:+.0f}_pattern_deg"] = pattern_rms_deg(other, ref)
         dr = float(rng.uniform(20.0, 340.0))
-        row["rotation_only_rms_deg"] = aop_rms_deg(rotate_aop3(ref, dr), render(el, heading + dr, s0 + 5))
+        turned = render(el, heading + dr, s0 + 5)
+        row["rotation_only_rms_deg"] = aop_rms_deg(rotate_aop3(ref, dr), turned)
+        row["rotation_only_pattern_deg"] = pattern_rms_deg(rotate_aop3(ref, dr), turned)
         row["rotation_only_deg"] = dr
-        row["noise_floor_rms_deg"] = aop_rms_deg(render(el, heading, s0 + 7919), ref)
+        again = render(el, heading, s0 + 7919)
+        row["noise_floor_rms_deg"] = aop_rms_deg(again, ref)
+        row["noise_floor_pattern_deg"] = pattern_rms_deg(again, ref)
         rows.append(row)
         if len(examples) < 4:
             examples.append((ref, spliced, row))
         if progress is not None:
             progress(i + 1, int(n_triples))
     gaps = _gap_study(pool, rng)
-    keys = ["spliced_rms_deg", "elev-2_rms_deg", "elev+2_rms_deg", "elev-5_rms_deg", "elev+5_rms_deg",
-            "rotation_only_rms_deg", "noise_floor_rms_deg"]
     summary = {}
-    for k in keys:
-        v = np.array([r[k] for r in rows if k in r and np.isfinite(r[k])])
-        summary[k] = {"median": float(np.median(v)), "mean": float(np.mean(v)), "n": int(len(v))} if len(v) else None
-    floor = np.array([r["noise_floor_rms_deg"] for r in rows])
-    for k in keys[:-1]:
-        ex = [np.sqrt(max(r[k] ** 2 - f ** 2, 0.0)) for r, f in zip(rows, floor) if k in r]
-        if ex and summary[k]:
-            summary[k]["median_excess_over_noise"] = float(np.median(ex))
+    for metric in ("rms", "pattern"):
+        keys = [f"{k}_{metric}_deg" for k in ("spliced", "elev-2", "elev+2", "elev-5", "elev+5", "rotation_only",
+                                             "noise_floor")]
+        floor = {id(r): r[f"noise_floor_{metric}_deg"] for r in rows}
+        for k in keys:
+            v = np.array([r[k] for r in rows if k in r and np.isfinite(r[k])])
+            if not len(v):
+                continue
+            summary[k] = {"median": float(np.median(v)), "mean": float(np.mean(v)), "n": int(len(v))}
+            if not k.startswith("noise_floor"):
+                ex = [np.sqrt(max(r[k] ** 2 - floor[id(r)] ** 2, 0.0)) for r in rows if k in r]
+                summary[k]["median_excess_over_noise"] = float(np.median(ex))
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 cwd=Path(__file__).resolve().parents[1]).stdout.strip()
@@ -183,14 +217,14 @@ def _figure(path, examples, rows, gaps, summary) -> None:
             fig.colorbar(im, ax=ax, fraction=0.046, label="AoP [°]" if c < 2 else "ΔAoP [°]")
     ax = fig.add_subplot(gs[0, 3])
     labels = ["spliced", "±2°", "±5°", "rotation", "noise"]
-    data = [[r["spliced_rms_deg"] for r in rows],
-            [r[k] for r in rows for k in ("elev-2_rms_deg", "elev+2_rms_deg") if k in r],
-            [r[k] for r in rows for k in ("elev-5_rms_deg", "elev+5_rms_deg") if k in r],
-            [r["rotation_only_rms_deg"] for r in rows], [r["noise_floor_rms_deg"] for r in rows]]
+    data = [[r["spliced_pattern_deg"] for r in rows],
+            [r[k] for r in rows for k in ("elev-2_pattern_deg", "elev+2_pattern_deg") if k in r],
+            [r[k] for r in rows for k in ("elev-5_pattern_deg", "elev+5_pattern_deg") if k in r],
+            [r["rotation_only_pattern_deg"] for r in rows], [r["noise_floor_pattern_deg"] for r in rows]]
     ax.boxplot(data, showfliers=True)
     ax.set_xticks(range(1, 6), labels, fontsize=8)
-    ax.set_ylabel("AoP RMS vs reference [°]")
-    ax.set_title(f"{len(rows)} target triples", fontsize=9)
+    ax.set_ylabel("pattern AoP RMS vs reference [°]")
+    ax.set_title(f"{len(rows)} triples (smoothed 2 px, DoLP-weighted)", fontsize=8)
     ax = fig.add_subplot(gs[1, 3])
     for g in gaps:
         x = np.sort(g["_gaps"])

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from physics import cox_munk_mean_square_slope
 from render.mitsuba_setup import setup_mitsuba
 
 #: Half-size of the surface rectangle [m]: "infinite" for a camera a few metres deep.
@@ -42,23 +43,6 @@ SURFACE_HALF_SIZE_M = 1.0e4
 SKY_MODELS = ("rayleigh", "uniform", "none")
 #: Maximum DoLP of the clear sky, 90° from the sun (Coulson 1988: 0.6–0.8 on clear days).
 SKY_DOLP_MAX = 0.75
-
-
-def cox_munk_mean_square_slope(wind_speed_m_s: float) -> float:
-    """Total mean square slope σ² = 0.003 + 5.12e-3·U of a clean sea surface [unitless].
-
-    U is the wind speed 12.5 m above the sea [m/s]; σ² is the sum of the
-    up- and cross-wind slope variances (used here as an isotropic Gaussian).
-
-    References
-    ----------
-    Cox, C. & Munk, W. (1954). Measurement of the roughness of the sea
-    surface from photographs of the sun's glitter. *J. Opt. Soc. Am.*
-    44(11), 838–850 (σ² = 0.003 + 5.12·10⁻³ U ± 0.004).
-    """
-    if not (math.isfinite(wind_speed_m_s) and wind_speed_m_s >= 0):
-        raise ValueError(f"wind_speed_m_s must be >= 0 (got {wind_speed_m_s})")
-    return 0.003 + 5.12e-3 * float(wind_speed_m_s) if wind_speed_m_s > 0 else 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,6 +11,7 @@ resumes where it stopped.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import Callable
@@ -113,35 +114,44 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
     from formats import frame_filename, read_frame, write_frame, write_sequence_json
 
     folder = Path(folder)
+    times, el, az = sequence_times(lat, lon, day, n_frames)
+    # Folders this call creates are removed again if it fails before any frame is on disk
+    # (rmdir removes only empty folders, so rendered frames stay for a resume).
+    created = [p for p in (folder, folder / "frames") if not p.exists()]
     try:
         (folder / "frames").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OSError(f"{folder}: cannot create the sequence folder ({exc.strerror})") from None
-    check_writable(folder / "frames" / "probe.exr")
-    times, el, az = sequence_times(lat, lon, day, n_frames)
-    files = []
-    settings = dict(heading_deg=heading_deg, water=water, size=size, spp=spp, max_depth=max_depth, sky=sky,
-                    sky_ratio=sky_ratio, depth_m=depth_m, fov_deg=fov_deg, ms_filter_px=ms_filter_px,
-                    surface_tilt_deg=surface_tilt_deg, surface_tilt_azimuth_deg=surface_tilt_azimuth_deg,
-                    sky_dolp_max=sky_dolp_max, overcast_fraction=overcast_fraction, sun_dimming=sun_dimming,
-                    wind_speed_m_s=wind_speed_m_s)
-    for i, (t, e, a) in enumerate(zip(times, el, az)):
-        name = frame_filename(i)
-        path = folder / name
-        skipped = False
-        if resume and path.is_file():
-            try:
-                key = request_key(make_request(float(e), float(a), seed=seed + i, **settings))
-                skipped = _frame_matches(read_frame(path), utc=t, lat=lat, lon=lon, key=key, size=size)
-            except (OSError, ValueError):
-                skipped = False
-        if not skipped:
-            stokes, attrs = render_frame(float(e), float(a), seed=seed + i, **settings)
-            attrs.update(utc=t, lat=float(lat), lon=float(lon))
-            write_frame(path, stokes, attrs)
-        files.append(name)
-        if progress is not None:
-            progress(i, len(times), skipped)
+    try:
+        check_writable(folder / "frames" / "probe.exr")
+        files = []
+        settings = dict(heading_deg=heading_deg, water=water, size=size, spp=spp, max_depth=max_depth, sky=sky,
+                        sky_ratio=sky_ratio, depth_m=depth_m, fov_deg=fov_deg, ms_filter_px=ms_filter_px,
+                        surface_tilt_deg=surface_tilt_deg, surface_tilt_azimuth_deg=surface_tilt_azimuth_deg,
+                        sky_dolp_max=sky_dolp_max, overcast_fraction=overcast_fraction, sun_dimming=sun_dimming,
+                        wind_speed_m_s=wind_speed_m_s)
+        for i, (t, e, a) in enumerate(zip(times, el, az)):
+            name = frame_filename(i)
+            path = folder / name
+            skipped = False
+            if resume and path.is_file():
+                try:
+                    key = request_key(make_request(float(e), float(a), seed=seed + i, **settings))
+                    skipped = _frame_matches(read_frame(path), utc=t, lat=lat, lon=lon, key=key, size=size)
+                except (OSError, ValueError):
+                    skipped = False
+            if not skipped:
+                stokes, attrs = render_frame(float(e), float(a), seed=seed + i, **settings)
+                attrs.update(utc=t, lat=float(lat), lon=float(lon))
+                write_frame(path, stokes, attrs)
+            files.append(name)
+            if progress is not None:
+                progress(i, len(times), skipped)
+    except BaseException:
+        for p in reversed(created):
+            with contextlib.suppress(OSError):
+                p.rmdir()
+        raise
     camera = FisheyeCamera.square(int(size), float(fov_deg))
     return write_sequence_json(folder, files, times, camera, truth={"lat": float(lat), "lon": float(lon)})
 

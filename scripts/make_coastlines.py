@@ -37,7 +37,7 @@ def read_polygon_rings(path: Path) -> list[np.ndarray]:
     if code != 9994:
         raise ValueError(f"{path}: not an ESRI shapefile (file code {code}, expected 9994)")
     length_words, = struct.unpack(">i", data[24:28])
-    version, shape_type = struct.unpack("<ii", data[28:36])
+    _version, shape_type = struct.unpack("<ii", data[28:36])
     if shape_type != POLYGON:
         raise ValueError(f"{path}: shape type {shape_type}, expected {POLYGON} (polygon)")
     end = min(len(data), 2 * length_words)

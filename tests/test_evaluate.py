@@ -163,3 +163,22 @@ def test_a_protocol_with_no_renderable_sequence_is_an_error(monkeypatch, tmp_pat
     with pytest.raises(InputError, match="worlds: no test sequence can be rendered"):
         ev.evaluate("worlds", variants=["sky_dolp_0.5"], config=CONFIG, cache=tmp_path / "c", out=tmp_path / "r")
     assert not (tmp_path / "c").exists()
+
+
+def test_a_bug_in_one_estimator_is_recorded_not_fatal(run, monkeypatch, tmp_path):
+    import polargeo.evaluate as ev
+
+    _, kw = run
+    monkeypatch.setattr(ev, "_code_digest", lambda: "other code")        # cached estimates do not apply
+
+    def boom(name, folder, checkpoint=None):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(ev, "run_estimator", boom)
+    path = ev.evaluate("cross-site", **{**kw, "estimators": ["analytic"], "out": tmp_path / "r"})
+    rep = read_report(path)
+    assert {r["status"] for r in rep["rows"]} == {"internal error (RuntimeError: boom)"}
+    assert rep["aggregates"]["overall"]["analytic"]["n_failed"] == 6
+    # Not cached: the stored estimates are still those of the real code.
+    for f in kw["cache"].rglob("estimate_analytic.json"):
+        assert "other code" not in f.read_text()

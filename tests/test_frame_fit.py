@@ -155,11 +155,26 @@ def test_binning_keeps_the_rays():
     sb, ub, cb = bin_frames(S, usable_pixels(S, CAM), CAM, 4)
     assert sb.shape == (1, 16, 16, 3) and cb.radius_px == 8.0
     z, phi, _ = (np.asarray(a) for a in pixel_polar(cb))
-    z0, phi0, _ = (np.asarray(a) for a in pixel_polar(CAM))
-    # Block (0, 0) centre is at pixel (1.5, 1.5) of the original.
+    # Block (0, 0) centre is at pixel (col, row) = (1.5, 1.5) of the original: its zenith angle is
+    # r/f (equidistant) and its image polar angle atan2(−(row − cy), col − cx) (image y = −row).
     r = np.hypot(1.5 - CAM.cx, 1.5 - CAM.cy) / CAM.focal_px_per_rad
     np.testing.assert_allclose(z[0, 0], np.degrees(r), rtol=1e-12)
-    del z0, phi0
+    phi_expected = np.degrees(np.arctan2(-(1.5 - CAM.cy), 1.5 - CAM.cx))
+    assert heading_error(phi[0, 0], phi_expected) < 1e-9
+    # ... and the last block (15, 15), centre (62.5, 62.5), the opposite direction.
+    assert heading_error(phi[15, 15], phi_expected + 180.0) < 1e-9
+
+
+def test_unconverged_frames_are_flagged_and_count_less():
+    """A step limit too small to converge keeps the estimate, flags it and inflates its sigma 3x."""
+    S = frames([35.0, 60.0], [20.0, 200.0])
+    full = fit_frames(S, CAM)
+    short = fit_frames(S, CAM, max_steps=1)
+    assert full.converged.all() and all(f == "" for f in full.flags)
+    assert not short.converged.any()
+    assert all(f.startswith("not converged") for f in short.flags)
+    assert not short.no_signal.any()
+    assert [r["flag"] for r in short.rows()] == list(short.flags)
 
 
 def test_bad_input_is_a_clear_error():

@@ -185,6 +185,9 @@ CASES = [
          "2025-06-01T12:00:00Z"], says=("latitude",)),
     Case("sun-lat-nan", "sun --lat nan", lambda t: ["sun", "--lat", "nan", "--lon", "0", "--utc",
          "2025-06-01T12:00:00Z"], says=("latitude",)),
+    Case("sun-lat-text", "sun --lat abc (wrong type: used to print a multi-line usage box)",
+         lambda t: ["sun", "--lat", "abc", "--lon", "0", "--utc", "2025-06-01T12:00:00Z"], says=("--lat", "--help")),
+    Case("unknown-option", "locate --bogus", lambda t: ["locate", "--bogus", "x"], says=("--bogus",)),
     Case("sun-polar-night", "sun at the pole in polar night (a valid answer, negative elevation)",
          lambda t: ["sun", "--lat", "89.9", "--lon", "0", "--utc", "2025-12-21T12:00:00Z"], code=0),
     Case("seq-utc-no-zone", "sequence.json frame utc without a zone",
@@ -443,7 +446,7 @@ def test_hostile_input(case, tmp_path, capsys, tripwire):
             assert word.lower() in msg, (word, msg)
     if case.after is not None:
         assert case.after(tmp_path), f"file system after {case.id}: {sorted(map(str, tmp_path.rglob('*')))}"
-    assert not list(tmp_path.rglob(".*.ingest-*")) and not list(tmp_path.rglob(".*.tmp")), "left a temporary"
+    assert not list(tmp_path.rglob(".*.ingest-*")) and not list(tmp_path.rglob(".polargeo-probe-*")), "left a temporary"
 
 
 def test_the_battery_is_large_enough():
@@ -523,6 +526,37 @@ def test_kill_9_during_render_sequence_then_rerun_matches(tmp_path):
     _cli([*args, "--out", tmp_path / "ref"])
     assert not [p for p in seq.rglob(".*")], "a temporary file survived"
     assert _tree(seq) == _tree(tmp_path / "ref")
+
+
+def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
+    """atomic writes name their temporary .NAME.PID-*: the next write of NAME removes a dead PID's leftover only."""
+    from formats import write_text
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()          # a PID that has exited
+    stale = tmp_path / f".e.geojson.{dead}-abc.geojson"
+    live = tmp_path / f".e.geojson.{os.getppid()}-def.geojson"   # a running process: another writer at work
+    stale.write_text("half")
+    live.write_text("busy")
+    write_text(tmp_path / "e.geojson", "{}")
+    assert not stale.exists() and live.exists() and (tmp_path / "e.geojson").read_text() == "{}"
+
+
+def test_full_disk_during_ingest_is_one_line_and_leaves_nothing(tmp_path):
+    """A write that fails midway (a 4 KiB file-size limit stands in for a full disk)."""
+    import shlex
+
+    raw = raw_day(tmp_path / "raw", n_frames=3)
+    argv = [str(EXE), "ingest", str(raw), "--out", str(tmp_path / "out"), "--timestamps", str(raw / "times.csv"),
+            "--size", "64"]
+    # Ignore SIGXFSZ (write() then fails with EFBIG, as on a full disk) and cap files at 4 KiB; bash, not
+    # preexec_fn, so that nothing forks this multithreaded test process by hand.
+    r = subprocess.run(["bash", "-c", "trap '' XFSZ; ulimit -f 4; exec " + shlex.join(argv)], capture_output=True,
+                       text=True, env=_env(), timeout=300)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "cannot write" in lines[0] and "0000.exr" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["raw"]   # no output, no temporary
 
 
 # ---------------------------------------------------------------- the docs table

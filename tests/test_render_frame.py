@@ -149,11 +149,11 @@ def test_cli_renders_a_frame_and_a_sequence(tmp_path):
     assert fr.attrs["water"] == "turbid"
     assert (tmp_path / "p.png").stat().st_size > 1000
     with pytest.raises(SystemExit) as ex:
-        main(["render", "--sequence", "--site", "florida_keys", "--frames", "2", "--size", "16", "--spp", "2",
+        main(["render", "--sequence", "--site", "florida_keys", "--frames", "3", "--size", "16", "--spp", "2",
               "--max-depth", "2", "--out", str(tmp_path / "seq"), "--json"])
     assert ex.value.code == 0
     seq = read_sequence(tmp_path / "seq")
-    assert seq.truth == {"lat": 24.66, "lon": -81.45} and len(seq) == 2
+    assert seq.truth == {"lat": 24.66, "lon": -81.45} and len(seq) == 3
     assert str(seq.utc[0]).startswith("2025-12-20")
 
 
@@ -174,7 +174,7 @@ def test_missing_llvm_says_how_to_fix_it(tmp_path):
     # A run with no usable libLLVM: one line on stderr with the fix, exit 2, no traceback.
     env = dict(os.environ, DRJIT_LIBLLVM_PATH=str(tmp_path / "libLLVM-missing.so"), POLARGEO_DEBUG="")
     env.pop("POLARGEO_MITSUBA_VARIANT", None)
-    r = _cli("render", "--elevation", "30", "--size", "8", "--spp", "1", "--out", str(tmp_path / "f.exr"), env=env)
+    r = _cli("render", "--elevation", "30", "--size", "16", "--spp", "1", "--out", str(tmp_path / "f.exr"), env=env)
     assert r.returncode == 2, r.stderr
     assert "apt-get install libllvm19" in r.stderr and "DRJIT_LIBLLVM_PATH" in r.stderr
     assert "Traceback" not in r.stderr

@@ -8,7 +8,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from physics.stokes import dolp
 from render.render_frame import make_request, render_frame, request_key
-from render.scene import SceneSettings, WaterScene, cox_munk_mean_square_slope
+from physics import cox_munk_mean_square_slope
+from render.scene import SceneSettings, WaterScene
 from scenes import load_water
 
 # Sky only (no sun), single scattering: what the camera sees is the sky through the surface.

@@ -64,6 +64,9 @@ def evaluate(
         typer.echo(f"  {name:14s} median {med:>9s}  RMSE {rmse:>6s}  n={s['n']} (failed {s['n_failed']})")
     for x in rep["not_run"]:
         typer.echo(f"  not run: {x['estimator']} at {x['site']}: {x['reason']}")
+    bugs = [r for r in rep["rows"] if r["status"].startswith("internal error")]
+    for r in bugs:
+        typer.echo(f"warning: {r['estimator']} on {r['sequence_id']}: {r['status']}; please report it", err=True)
 
 
 def fit(

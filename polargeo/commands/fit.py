@@ -36,8 +36,13 @@ def fit(
     Prints one CSV row per frame (utc, elevation_deg, sigma_deg, heading_deg,
     used, agreement, contrast, reason); frames without signal have used=false.
     """
+    from formats.atomic import check_output_file
     from polargeo.locate import fit_frame_files, fit_sequence
 
+    if out:
+        check_output_file(out)
+    if train_correction:
+        check_output_file(train_correction, "--train-correction")
     paths = [Path(s) for s in source]
     if train_correction:
         _train(paths, train_correction, exclude_water, degree, fov, as_json)

@@ -73,7 +73,15 @@ def ingest(
 ) -> None:
     """Turn raw polarization-camera frames (Sony IMX250MZR mosaics) into a sequence folder."""
     from camera import IngestOptions, ingest as run_ingest
+    from formats.atomic import check_output_file, check_output_folder
 
+    check_output_folder(out)
+    if save_calibration is not None:
+        check_output_file(save_calibration, "--save-calibration")
+    if size < 16:
+        raise ValueError(f"--size {size}: frames need at least 16 px a side to carry a sky pattern")
+    if workers < 1:
+        raise ValueError(f"--workers {workers}: give at least 1")
     if bit_depth not in ("auto", "8", "12", "16"):
         raise ValueError(f"--bit-depth {bit_depth!r}: use auto, 8, 12 or 16")
     opts = IngestOptions(

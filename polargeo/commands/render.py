@@ -48,9 +48,24 @@ def render(
     The sun comes from --elevation/--azimuth, or from --lat/--lon/--utc
     (or --site/--utc) through the ephemeris.
     """
+    from formats.atomic import check_output_file, check_output_folder
     from render.render_frame import render_frame_to_file
     from scenes import load_site
 
+    # Arguments and the output first: nothing is rendered, created or imported for a bad request.
+    _check_numbers(elevation, size, spp, frames, sequence)
+    if day is not None:
+        _check_day(day)
+    if utc is not None:
+        from physics.utc import parse_utc
+
+        parse_utc(utc)
+    if sequence:
+        check_output_folder(out)
+    else:
+        check_output_file(out)
+    if preview:
+        check_output_file(preview, "--preview")
     s = load_site(site) if site else None
     if s is not None:
         if lat is not None or lon is not None:
@@ -91,6 +106,37 @@ def render(
     else:
         typer.echo(f"wrote {path} (sun elevation {attrs['sun_elevation_deg']:.2f}°, "
                    f"azimuth {attrs['sun_azimuth_deg']:.2f}°, water {attrs['water']})")
+
+
+def _check_numbers(elevation, size, spp, frames, sequence) -> None:
+    import math
+
+    from formats.usable import MIN_FRAME_PX
+
+    if elevation is not None:
+        if not math.isfinite(elevation) or elevation > 90.0:
+            raise ValueError(f"--elevation {elevation}: a sun elevation is at most 90° (the zenith)")
+        if elevation <= 0.0:
+            raise ValueError(f"--elevation {elevation}: the sun is at or below the horizon (night); "
+                             "give an elevation in (0, 90]")
+    if size < MIN_FRAME_PX:
+        raise ValueError(f"--size {size}: frames need at least {MIN_FRAME_PX} px a side to carry a sky pattern")
+    if spp < 1:
+        raise ValueError(f"--spp {spp}: give at least 1 sample per pixel")
+    if sequence and frames < 3:
+        raise ValueError(f"--frames {frames}: a sequence needs at least 3 frames")
+
+
+def _check_day(day: str) -> None:
+    import datetime as dt
+
+    from physics.utc import parse_utc
+
+    try:
+        dt.date.fromisoformat(day)
+    except ValueError:
+        raise ValueError(f"--day {day!r}: not a date; give YYYY-MM-DD") from None
+    parse_utc(f"{day}T12:00:00Z")      # the ephemeris range
 
 
 def _render_sequence(out, lat, lon, day, frames, resume, as_json, common) -> None:

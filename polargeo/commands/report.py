@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import List, Optional
 
@@ -20,7 +21,18 @@ def report(
     from polargeo.results_md import build_reports
 
     if not paths:
-        paths = [str(p.parent) for p in sorted(Path("results").glob("*/report.json"))]
+        from polargeo.results import SCHEMA
+
+        paths = []
+        for p in sorted(Path("results").glob("*/report.json")):
+            try:            # other tools' report.json files in results/ are not ours to regenerate
+                ours = json.loads(p.read_text(encoding="utf-8")).get("schema") == SCHEMA
+            except (OSError, ValueError, AttributeError):
+                ours = False
+            if ours:
+                paths.append(str(p.parent))
+            else:
+                typer.echo(f"skipping {p}: not a polargeo evaluate report", err=True)
         if not paths:
             raise InputError("results/", "no */report.json here", "run `polargeo evaluate` first, or name a folder")
     out = build_reports(paths, readme or None, figures=figures)

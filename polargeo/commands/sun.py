@@ -30,7 +30,9 @@ def sun(
 
     t = parse_utc(utc)   # ValueError (exit 2) for a stamp without a zone
     if astropy:
-        el, az = ephemeris.sun_position_astropy(t, lat, lon, height_m)
+        from physics import sun_position_astropy
+
+        el, az = sun_position_astropy(t, lat, lon, height_m)
         method = "astropy"
     else:
         with jax.enable_x64(True):   # one evaluation: float64 costs nothing

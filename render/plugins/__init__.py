@@ -9,6 +9,7 @@ name               kind         module
 ``rayleigh_pol``   phase        :mod:`render.plugins.rayleigh_phase`
 ``particle_pol``   phase        :mod:`render.plugins.particle_phase`
 ``rayleigh_sky``   emitter      :mod:`render.plugins.sky_dome`
+``wavy_dielectric`` bsdf       :mod:`render.plugins.wavy_surface`
 =================  ===========  ==============================================
 
 Plugin classes derive from the classes of the Mitsuba variant active when
@@ -21,7 +22,7 @@ from __future__ import annotations
 import importlib
 
 _MODULES = ("fisheye_sensor", "image_stokes", "fresnel_sun", "rayleigh_phase", "particle_phase",
-            "sky_dome")
+            "sky_dome", "wavy_surface")
 _registered_for: list[str] = []
 
 

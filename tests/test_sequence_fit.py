@@ -1,0 +1,64 @@
+"""The joint sequence fit with water and sky nuisances (inversion/sequence_fit.py).
+
+Frames are synthesized with the full forward model (sun with particles +
+scattered Rayleigh skylight, physics/skylight.py) at nuisances the fit is not
+told; with the nuisances given the fit is exact, fitted it must cut the
+pure-water fit's bias.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from inversion.frame_fit import fit_frames
+from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_sequence
+from physics.fisheye import FisheyeCamera
+from physics.skylight import skylight_table
+
+CAM = FisheyeCamera.square(32)
+TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7}
+ELEV = np.array([12.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 78.0])
+HEAD = np.array([100.0, 110.0, 125.0, 145.0, 180.0, 220.0, 245.0, 260.0])
+
+
+def synthetic_sequence():
+    t = jnp.asarray(_unbounded([TRUE[k] for k in NUISANCES]))
+    sky = jnp.asarray(skylight_table().values)
+    m = RobustModel()
+    S = np.stack([np.asarray(m.stokes(e, h, CAM, (t, sky))) for e, h in zip(ELEV, HEAD)])
+    return np.concatenate([S, np.zeros(S.shape[:-1] + (1,))], -1)
+
+
+def test_full_model_frames_reduce_the_pure_water_bias():
+    """Regression snapshot of this synthetic sequence (measured 2026-12-15): RMS elevation error
+    pure-water fit 4.6°, alternation (default) 1.9°, joint nuisance step 0.5° (the residual is the
+    priors' pull on a weakly identified p_max)."""
+    S = synthetic_sequence()
+    rms = lambda fit: float(np.sqrt(np.mean((fit.elevation_deg - ELEV) ** 2)))  # noqa: E731
+    old = rms(fit_frames(S, CAM, fit_size=None))
+    alt = fit_sequence(S, CAM, fit_size=None)
+    joint = fit_sequence(S, CAM, fit_size=None, joint=True)
+    assert old > 3.0
+    assert rms(alt) < 0.6 * old
+    assert rms(joint.frames) < 0.8
+    assert abs(joint.nuisances["sky_ratio"] - TRUE["sky_ratio"]) < 0.05
+    assert not alt.frames.no_signal.any()
+    assert [h["round"] for h in alt.history] == list(range(len(alt.history)))
+
+
+def test_fixed_nuisances_skip_the_nuisance_fit():
+    S = synthetic_sequence()[:3]
+    fit = fit_sequence(S, CAM, fit_size=None, nuisances=TRUE)
+    assert len(fit.history) == 1
+    np.testing.assert_allclose([fit.nuisances[k] for k in NUISANCES], [TRUE[k] for k in NUISANCES], atol=1e-3)
+    assert np.max(np.abs(fit.elevation_deg - ELEV[:3])) < 0.05
+
+
+def test_bad_options_are_clear_errors():
+    S = synthetic_sequence()[:1]
+    with pytest.raises(ValueError, match="nuisances"):
+        fit_sequence(S, CAM, nuisances={"sky_ratio": 0.1})
+    with pytest.raises(ValueError, match="rounds"):
+        fit_sequence(S, CAM, rounds=-1)
