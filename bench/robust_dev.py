@@ -78,8 +78,12 @@ def evaluate_folder(folder: Path, **fit_kwargs) -> dict:
            "time_old_s": t_old, "time_new_s": t_new}
     for tag, fit in (("old", old), ("new", new.frames)):
         used = ~fit.no_signal & np.isfinite(fit.elevation_deg)
-        err, rmse, lat, lon, true_el = locate_curve(seq.utc, fit.elevation_deg, fit.sigma_elevation_deg, used,
-                                                    seq.truth)
+        try:
+            err, rmse, lat, lon, true_el = locate_curve(seq.utc, fit.elevation_deg, fit.sigma_elevation_deg,
+                                                        used, seq.truth)
+        except ValueError as exc:       # too few usable frames: a failure, recorded as such
+            row[tag] = {"error_km": None, "failure": str(exc), "n_used": int(used.sum())}
+            continue
         bias = float(np.nanmean((fit.elevation_deg - true_el)[used]))
         row[tag] = {"error_km": err, "elevation_rmse_deg": rmse, "mean_bias_deg": bias, "lat": lat, "lon": lon,
                     "n_used": int(used.sum())}

@@ -112,16 +112,18 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
         r.update(group=group, name=name, render_s=t_render,
                  world={k: (v.name if hasattr(v, "name") else v) for k, v in kw.items()})
         rows.append(r)
-        print(f"{group:22s} {name:34s} old {r['old']['error_km']:8.1f} km {r['old']['elevation_rmse_deg']:5.2f}° | "
-              f"new {r['new']['error_km']:8.1f} km {r['new']['elevation_rmse_deg']:5.2f}° | "
-              f"t render {t_render:.0f} s fit {r['time_old_s']:.1f}/{r['time_new_s']:.1f} s", flush=True)
+        print(group, name, {t: (r[t].get("error_km"), r[t].get("elevation_rmse_deg")) for t in ("old", "new")},
+              f"fit {r['time_old_s']:.1f}/{r['time_new_s']:.1f} s", flush=True)
         agg = {}
         for g in sorted({x["group"] for x in rows}):
             sel = [x for x in rows if x["group"] == g]
-            agg[g] = {tag: {"median_km": float(np.median([x[tag]["error_km"] for x in sel])),
-                            "worst_km": float(np.max([x[tag]["error_km"] for x in sel])),
-                            "median_elevation_rmse_deg": float(np.median([x[tag]["elevation_rmse_deg"] for x in sel])),
-                            "n": len(sel)} for tag in ("old", "new")}
+            agg[g] = {}
+            for tag in ("old", "new"):
+                ok = [x[tag] for x in sel if x[tag].get("error_km") is not None]
+                agg[g][tag] = {"median_km": float(np.median([x["error_km"] for x in ok])) if ok else None,
+                               "worst_km": float(np.max([x["error_km"] for x in ok])) if ok else None,
+                               "median_elevation_rmse_deg": float(np.median([x["elevation_rmse_deg"] for x in ok]))
+                               if ok else None, "n": len(sel), "failed": len(sel) - len(ok)}
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 cwd=Path(__file__).resolve().parents[1]).stdout.strip()
         report = {"command": "python bench/robust_final.py " + str(work), "git_commit": commit,

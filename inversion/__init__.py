@@ -10,9 +10,12 @@ from inversion.ellipse_calibration import (CALIBRATION_FACTOR, CalibratedEllipse
                                           residual_lag1)
 from inversion.frame_fit import FrameFit, fit_frames
 from inversion.geolocate import Ellipse, Geolocation, Mode, bias_shape_cot, crlb_latlon, geolocate, geolocate_batch
+from inversion.sequence_fit import SequenceFit
+from inversion.sequence_fit import fit_sequence as fit_sequence_robust
 from inversion.mismatch import Curve, MismatchCorrection, fit_mismatch_correction, identity_correction
 
 __all__ = ["FrameFit", "fit_frames", "Ellipse", "Geolocation", "Mode", "bias_shape_cot", "crlb_latlon",
            "geolocate", "geolocate_batch", "Curve", "MismatchCorrection", "fit_mismatch_correction",
            "identity_correction", "fold_elevation", "on_branch", "CALIBRATION_FACTOR", "CalibratedEllipse",
-           "calibrate_geolocation", "residual_lag1", "FusedCurve", "fuse_elevation_curves"]
+           "calibrate_geolocation", "residual_lag1", "FusedCurve", "fuse_elevation_curves", "SequenceFit",
+           "fit_sequence_robust"]

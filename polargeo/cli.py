@@ -78,9 +78,26 @@ def _register_all() -> None:
 _register_all()
 
 
+def _jax_compilation_cache() -> None:
+    """Keep JAX's compiled kernels between runs, so a second ``locate`` skips compilation.
+
+    ``JAX_COMPILATION_CACHE_DIR`` wins; otherwise ``$XDG_CACHE_HOME/polargeo/jax``
+    (``~/.cache/polargeo/jax``); ``POLARGEO_NO_JAX_CACHE=1`` turns it off.
+    """
+    if os.environ.get("POLARGEO_NO_JAX_CACHE", "") not in ("", "0"):
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    path = os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(base, "polargeo", "jax"))
+    if "jax" in sys.modules:       # already imported: its config read the environment then
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", path)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the process exit status."""
     _shown.clear()
+    _jax_compilation_cache()
     try:
         with warnings.catch_warnings():
             # Only polargeo's own warnings reach the user, one line each; library chatter stays out.

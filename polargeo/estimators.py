@@ -1,11 +1,10 @@
 """The estimators an evaluation runs side by side, behind one small registry.
 
 Each entry turns a sequence folder into a position, an elevation curve and
-the solver's bound: the analytic ones through
-:func:`polargeo.locate.locate_sequence`, the robust one through
-:func:`inversion.sequence_fit.fit_sequence`, the learned ones through
-:func:`learned.infer.predict_sequence`, every curve then through the one
-shared solver (:func:`inversion.geolocate`). An estimator sees what
+the solver's bound through the one locate pipeline,
+:func:`polargeo.locate.locate_sequence` (what ``polargeo locate --method
+NAME`` runs), every curve through the one shared solver
+(:func:`inversion.geolocate`). An estimator sees what
 ``polargeo locate`` sees: the pixels and masks, the UTC times and the camera
 — never the water type, the frames' truth attributes or the ``truth`` block
 (``locate_sequence`` reads that only after the estimate, for its own error
@@ -33,7 +32,6 @@ References
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from pathlib import Path
 from typing import Any
@@ -138,107 +136,30 @@ def _finite(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
-class _Curve:
-    """An elevation curve of one sequence: times, elevations and sigmas [°], used samples."""
-
-    def __init__(self, utc, elevation_deg, sigma_deg, used):
-        self.utc = np.asarray(utc, "datetime64[ns]")
-        self.used = np.asarray(used, bool) & np.isfinite(np.asarray(elevation_deg, float))
-        self.elevation_deg = np.where(self.used, np.asarray(elevation_deg, float), np.nan)
-        self.sigma_deg = np.asarray(sigma_deg, float)
-
-
-def _solve(curve: _Curve):
-    """The shared solver on a curve (raises ValueError with too few samples)."""
-    import jax
-
-    from inversion import geolocate
-    from polargeo.locate import MIN_FRAMES
-
-    n = int(curve.used.sum())
-    if n < MIN_FRAMES:
-        raise ValueError(f"only {n} usable frames of {curve.utc.size}; at least {MIN_FRAMES} are needed")
-    with jax.enable_x64(True):
-        return geolocate(curve.utc, np.nan_to_num(curve.elevation_deg), curve.sigma_deg, mask=curve.used)
-
-
-def _estimate(geo, curve: _Curve, lat=None, lon=None) -> Estimate:
-    flags = (["ambiguous"] if geo is not None and geo.ambiguous else []) + \
-            ([f"ill_posed: {'; '.join(geo.reasons)}"] if geo is not None and geo.ill_posed else [])
-    crlb = None if geo is None else geo.crlb_ellipse
-    return Estimate(status="ok", lat=float(geo.lat_deg if lat is None else lat),
-                    lon=float(geo.lon_deg if lon is None else lon),
+def _estimate(r) -> Estimate:
+    """A :class:`polargeo.locate.LocateResult` as the evaluation's row material."""
+    geo, c = r.geolocation, r.curve
+    flags = (["ambiguous"] if geo.ambiguous else []) + \
+            ([f"ill_posed: {'; '.join(geo.reasons)}"] if geo.ill_posed else [])
+    crlb = None if r.head is not None else geo.crlb_ellipse
+    used = np.asarray(c.used, bool)
+    return Estimate(status="ok", lat=float(r.lat_deg), lon=float(r.lon_deg),
                     crlb_ns_km=None if crlb is None else _finite(crlb.sigma_ns_km),
                     crlb_ew_km=None if crlb is None else _finite(crlb.sigma_ew_km),
-                    utc=curve.utc, elevation_deg=curve.elevation_deg, n_frames=int(curve.utc.size),
-                    n_used=int(curve.used.sum()), flags=tuple(flags))
-
-
-def _analytic(folder, correction=None) -> Estimate:
-    from polargeo.locate import locate_sequence
-
-    r = locate_sequence(folder, method="analytic", correction=correction)
-    c = r.curve
-    return _estimate(r.geolocation, _Curve(c.utc, c.elevation_deg, c.sigma_deg, c.used))
-
-
-@functools.lru_cache(maxsize=4)
-def _robust_curve(folder: str) -> _Curve:
-    from formats import read_sequence
-    from inversion.sequence_fit import fit_sequence
-    from polargeo.locate import DEFAULT_SIGMA_FLOOR_DEG
-
-    seq = read_sequence(folder)
-    stokes, masks = seq.load()                 # pixels and masks only
-    fit = fit_sequence(stokes, seq.camera, masks).frames
-    used = ~np.asarray(fit.no_signal) & np.isfinite(fit.elevation_deg)
-    # The same sigma floor as `polargeo locate` (the Jacobian sigma ignores model mismatch).
-    sigma = np.sqrt(np.nan_to_num(np.asarray(fit.sigma_elevation_deg, float)) ** 2 + DEFAULT_SIGMA_FLOOR_DEG ** 2)
-    return _Curve(seq.utc, fit.elevation_deg, sigma, used)
-
-
-@functools.lru_cache(maxsize=2)
-def _model(checkpoint: str):
-    from learned.infer import load_model
-
-    return load_model(checkpoint)[0]
-
-
-@functools.lru_cache(maxsize=4)
-def _learned(folder: str, checkpoint: str):
-    from learned.infer import predict_sequence
-
-    return predict_sequence(folder, checkpoint, model=_model(checkpoint), solve=True)
-
-
-def _learned_curve(est) -> _Curve:
-    return _Curve(est.utc, est.elevation_deg, est.sigma_deg, np.ones(len(est.utc), bool))
+                    utc=np.asarray(c.utc, "datetime64[ns]"),
+                    elevation_deg=np.where(used, np.asarray(c.elevation_deg, float), np.nan),
+                    n_frames=int(c.utc.size), n_used=int(used.sum()), flags=tuple(flags))
 
 
 def _run(name: str, folder: str, checkpoint: str | None) -> Estimate:
-    if name == "analytic":
-        return _analytic(folder)
+    # Every estimator goes through the one locate pipeline (polargeo locate --method NAME).
+    from polargeo.locate import locate_sequence
+
     if name == "analytic_cal":
         from scenes import SHIPPED_CORRECTION
 
-        return _analytic(folder, SHIPPED_CORRECTION)
-    if name == "robust":
-        c = _robust_curve(folder)
-        return _estimate(_solve(c), c)
-    est = _learned(folder, checkpoint)
-    if name == "learned":
-        return _estimate(None, _learned_curve(est), est.head_lat_deg, est.head_lon_deg)
-    if name == "learned_curve":
-        c = _learned_curve(est)
-        if est.geolocation is None:
-            return _estimate(_solve(c), c)
-        return _estimate(est.geolocation, c)
-    from learned.infer import fuse_with_analytic
-
-    a = _robust_curve(folder)
-    f = fuse_with_analytic(est, a.utc, a.elevation_deg, a.sigma_deg, a.used)
-    c = _Curve(a.utc, f.elevation_deg, f.sigma_deg, np.isfinite(f.elevation_deg))
-    return _estimate(_solve(c), c)
+        return _estimate(locate_sequence(folder, method="analytic", correction=SHIPPED_CORRECTION))
+    return _estimate(locate_sequence(folder, method=name, checkpoint=checkpoint))
 
 
 def run_estimator(name: str, folder: str | Path, checkpoint: str | Path | None = None) -> Estimate:

@@ -24,7 +24,11 @@ def _region(text: Optional[str]):
 
 def locate(
     sequence: str = typer.Argument(..., help="Sequence folder (sequence.json + frames)."),
-    method: str = typer.Option("analytic", "--method", help="Elevation estimator: analytic."),
+    method: str = typer.Option("robust", "--method",
+                               help="robust, analytic, learned, learned_curve, fused; comma-separated for several, "
+                                    "'both' = learned,learned_curve, 'all' = every method."),
+    checkpoint: Optional[str] = typer.Option(None, "--checkpoint",
+                                             help="Learned model (default: the shipped checkpoint)."),
     as_json: bool = typer.Option(False, "--json", help="Print the GeoJSON Feature."),
     out: Optional[str] = typer.Option(None, "--out", "-o", help="Write the GeoJSON estimate here (atomically)."),
     correction: Optional[str] = CORRECTION,
@@ -36,39 +40,54 @@ def locate(
 ) -> None:
     """Estimate latitude and longitude from a day of polarization frames and their UTC times."""
     from formats.atomic import check_output_file
-    from polargeo.locate import METHODS, check_locate_options, locate_sequence, write_geojson
+    from polargeo.locate import check_locate_options, locate_sequence, parse_methods, write_geojson
 
     # Every argument and the output path are checked before any file is read or fitted.
-    if method not in METHODS:
-        raise ValueError(f"--method {method!r}: unknown method; available {', '.join(METHODS)}")
+    methods = parse_methods(method)
     if bias_model not in ("none", "cot"):
         raise ValueError(f"--bias-model {bias_model!r}: choose none or cot")
     box = _region(region)
     check_locate_options(sigma_floor_deg=sigma_floor, region=box)
     if out:
         check_output_file(out)
-    result = locate_sequence(sequence, method=method, correction=correction, water=water,
-                             bias_model=None if bias_model == "none" else bias_model, region=box,
-                             sigma_floor_deg=sigma_floor)
+    results = [locate_sequence(sequence, method=m, correction=correction, water=water,
+                               bias_model=None if bias_model == "none" else bias_model, region=box,
+                               sigma_floor_deg=sigma_floor, checkpoint=checkpoint) for m in methods]
     if out:
-        write_geojson(out, result)
+        write_geojson(out, results if len(results) > 1 else results[0])
+    for result in results:
+        c = result.calibration
+        if c is not None and c.model_mismatch:
+            typer.echo(f"polargeo: warning: {result.source}: the elevation model does not fit these frames "
+                       f"({'; '.join(c.reasons)}); the position may be off by more than its ellipse", err=True)
+        for note in result.notes:
+            typer.echo(f"polargeo: note: {note}", err=True)
+    if as_json:
+        feats = [r.to_geojson() for r in results]
+        typer.echo(json.dumps(feats[0] if len(feats) == 1 else {"type": "FeatureCollection", "features": feats}))
+        return
+    for result in results:
+        _print(result)
+
+
+def _print(result) -> None:
     g = result.geolocation
     c = result.calibration
-    if c is not None and c.model_mismatch:
-        typer.echo(f"polargeo: warning: {result.source}: the elevation model does not fit these frames "
-                   f"({'; '.join(c.reasons)}); the position may be off by more than its ellipse", err=True)
-    if as_json:
-        typer.echo(json.dumps(result.to_geojson()))
-        return
-    typer.echo(f"lat {g.lat_deg:.4f}  lon {g.lon_deg:.4f}  ({result.method})")
-    e = g.ellipse if c is None else c.ellipse
-    typer.echo(f"sigma_ns_km {e.sigma_ns_km:.1f}  sigma_ew_km {e.sigma_ew_km:.1f}  "
-               f"(CRLB {g.crlb_ellipse.sigma_ns_km:.1f} / {g.crlb_ellipse.sigma_ew_km:.1f})")
-    if g.second is not None:
-        typer.echo(f"second mode lat {g.second.lat_deg:.4f} lon {g.second.lon_deg:.4f} "
-                   f"(cost {g.second.cost:.1f} vs {g.cost:.1f}){'  AMBIGUOUS' if g.ambiguous else ''}")
-    if g.ill_posed:
-        typer.echo("ill-posed: " + "; ".join(g.reasons))
+    typer.echo(f"lat {result.lat_deg:.4f}  lon {result.lon_deg:.4f}  ({result.method})")
+    if result.head is not None:
+        typer.echo(f"the learned head gives no ellipse; its curve through the solver: lat {g.lat_deg:.4f} "
+                   f"lon {g.lon_deg:.4f}")
+    else:
+        e = g.ellipse if c is None else c.ellipse
+        typer.echo(f"sigma_ns_km {e.sigma_ns_km:.1f}  sigma_ew_km {e.sigma_ew_km:.1f}  "
+                   f"(CRLB {g.crlb_ellipse.sigma_ns_km:.1f} / {g.crlb_ellipse.sigma_ew_km:.1f})")
+        if g.second is not None:
+            typer.echo(f"second mode lat {g.second.lat_deg:.4f} lon {g.second.lon_deg:.4f} "
+                       f"(cost {g.second.cost:.1f} vs {g.cost:.1f}){'  AMBIGUOUS' if g.ambiguous else ''}")
+        if g.ill_posed:
+            typer.echo("ill-posed: " + "; ".join(g.reasons))
+    if result.curve.nuisances:
+        typer.echo("nuisances " + "  ".join(f"{k} {v:.3g}" for k, v in result.curve.nuisances.items()))
     if result.error_km is not None:
         typer.echo(f"error_km {result.error_km:.1f}  elevation_rmse_deg {result.elevation_rmse_deg:.3f}")
 
