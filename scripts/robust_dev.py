@@ -7,8 +7,8 @@ these sequences only (and on single frames at random geometries).
 
 Usage::
 
-    python bench/robust_dev.py render OUT_DIR      # render the development days (resumable)
-    python bench/robust_dev.py eval OUT_DIR        # fit them: old fit vs fit_sequence
+    python scripts/robust_dev.py render OUT_DIR      # render the development days (resumable)
+    python scripts/robust_dev.py eval OUT_DIR        # fit them: old fit vs fit_sequence
 """
 
 from __future__ import annotations

@@ -19,9 +19,9 @@ estimate from the sequence's truth. Results: ``results/robust_analytic/report.js
 
 Usage::
 
-    python bench/robust_final.py WORK_DIR [--smoke]
-    python bench/robust_final.py WORK_DIR --render-only   # then
-    python bench/robust_final.py WORK_DIR --fit-only      # fits the rendered sequences
+    python scripts/robust_final.py WORK_DIR [--smoke]
+    python scripts/robust_final.py WORK_DIR --render-only   # then
+    python scripts/robust_final.py WORK_DIR --fit-only      # fits the rendered sequences
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from bench.robust_dev import evaluate_folder  # noqa: E402
+from scripts.robust_dev import evaluate_folder  # noqa: E402
 
 RESERVED = ((10.0, 100.0), (-45.0, 170.0), (60.0, 10.0), (-20.0, -45.0))
 VARIANT_DAY = "2025-09-10"
@@ -126,7 +126,7 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
                                if ok else None, "n": len(sel), "failed": len(sel) - len(ok)}
         commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                                 cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-        report = {"command": "python bench/robust_final.py " + str(work), "git_commit": commit,
+        report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": commit,
                   "old": "inversion.frame_fit.fit_frames (uncorrected single scattering)",
                   "new": "inversion.sequence_fit.fit_sequence (defaults)", "rows": rows, "aggregates": agg}
         if not smoke:
