@@ -112,20 +112,36 @@ def test_fit_takes_frame_files(sequence, env, located):
     np.testing.assert_allclose([r["elevation_deg"] for r in rows], truth, atol=0.05)
 
 
-def test_the_estimate_never_reads_truth(sequence, env, located, tmp_path):
-    """Strip every truth attribute from the frames and the truth block: the same answer."""
-    bare = tmp_path / "bare"
-    shutil.copytree(sequence, bare)
+@pytest.mark.parametrize("method", ["analytic", "robust"])
+def test_the_estimate_never_reads_truth(sequence, env, located, tmp_path, method):
+    """Strip every truth attribute, or plant wrong ones (water, sun, heading, place): the same answer."""
+    bare, planted = tmp_path / "bare", tmp_path / "planted"
+    for copy in (bare, planted):
+        shutil.copytree(sequence, copy)
     for f in sorted((bare / "frames").glob("*.exr")):
         fr = read_frame(f).without_truth()
         write_frame(f, fr.stokes, fr.attrs, fr.mask)
+    for f in sorted((planted / "frames").glob("*.exr")):
+        fr = read_frame(f)
+        wrong = dict(fr.attrs, water="turbid", sun_elevation_deg=5.0, sun_azimuth_deg=0.0, heading_deg=123.0,
+                     lat=-60.0, lon=100.0)
+        write_frame(f, fr.stokes, wrong, fr.mask)
     meta = json.loads((bare / "sequence.json").read_text())
     meta.pop("truth")
     (bare / "sequence.json").write_text(json.dumps(meta))
-    p = run(env, "locate", bare, "--json")
-    assert p.returncode == 0, p.stderr
-    a, b = located[1], json.loads(p.stdout)
-    assert a["geometry"] == b["geometry"]
+    meta["truth"] = {"lat": -60.0, "lon": 100.0}
+    (planted / "sequence.json").write_text(json.dumps(meta))
+    outs = []
+    for folder in ((sequence if method != "analytic" else None), bare, planted):
+        if folder is None:
+            outs.append(located[1])
+            continue
+        p = run(env, "locate", folder, "--method", method, "--json")
+        assert p.returncode == 0, p.stderr
+        outs.append(json.loads(p.stdout))
+    a, b, c = outs
+    assert a["geometry"] == b["geometry"] == c["geometry"]
+    assert a["properties"]["nuisances"] == b["properties"]["nuisances"] == c["properties"]["nuisances"]
     assert b["properties"]["error_km"] is None and a["properties"]["error_km"] is not None
     assert "sun_elevation_deg" not in read_frame(bare / "frames" / "0000.exr").attrs
 
@@ -160,7 +176,7 @@ def test_bad_sequences_give_one_line_errors(sequence, env, tmp_path):
     _one_line_error(run(env, "locate", mixed), "different sizes")
     # Not a sequence, an unknown method.
     _one_line_error(run(env, "locate", tmp_path / "nowhere"), "sequence.json")
-    _one_line_error(run(env, "locate", sequence, "--method", "learned"), "unknown method")
+    _one_line_error(run(env, "locate", sequence, "--method", "oracle"), "unknown method")
 
 
 @pytest.mark.slow
