@@ -89,6 +89,13 @@ def checkpoint_excluded_sites(checkpoint: str | Path) -> set[str]:
     return found
 
 
+def _shown_path(path) -> str:
+    """A path as reports show it: relative to the checkout when inside it (no machine paths in results)."""
+    root = Path(__file__).resolve().parents[1]
+    p = Path(path).resolve()
+    return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
+
+
 def _code_digest() -> str:
     """SHA-256 of the estimator code (cached estimates are reused only for the same code)."""
     root = Path(__file__).resolve().parents[1]
@@ -301,7 +308,7 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     settings = {"protocol": protocol, **({} if protocol == "worlds" else {"days": int(days)}),
                 **dataclasses.asdict(config),
                 "sites": sorted({s.site for s in specs}), "variants": sorted({s.variant for s in specs}),
-                "checkpoint": None if ckpt is None else str(ckpt), "checkpoint_sha256_16": ck_digest,
+                "checkpoint": None if ckpt is None else _shown_path(ckpt), "checkpoint_sha256_16": ck_digest,
                 "cache": str(cache)}
     report = make_report(protocol, rows, command=command or f"polargeo evaluate --protocol {protocol}",
                          seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed},
