@@ -64,6 +64,7 @@ import numpy as np
 from physics.fisheye import FisheyeCamera
 from physics.utc import format_utc
 from formats import frame_filename, write_frame, write_sequence_json
+from formats.atomic import pid_alive
 from camera.calibration import FisheyeCalibration, read_calibration, write_calibration
 from camera.files import RawFrame, find_raw_frames
 from camera.frame import FrameResult, IngestOptions, ingest_frame
@@ -267,16 +268,6 @@ def _process_all(frames: list[RawFrame], utc: np.ndarray, opts: IngestOptions,
     return results
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:      # someone else's live process
-        return True
-    return True
-
-
 def _remove_stale_temporaries(out: Path) -> None:
     """Remove what a killed ingest into ``out`` left beside it (``.OUT.ingest-PID-*``, ``.OUT.old-PID-*``).
 
@@ -289,7 +280,7 @@ def _remove_stale_temporaries(out: Path) -> None:
     for kind in ("ingest", "old"):
         for p in parent.glob(f".{glob.escape(out.name)}.{kind}-*"):
             pid = p.name[len(f".{out.name}.{kind}-"):].split("-", 1)[0]
-            if p.is_dir() and not (pid.isdigit() and int(pid) != os.getpid() and _pid_alive(int(pid))):
+            if p.is_dir() and not (pid.isdigit() and int(pid) != os.getpid() and pid_alive(int(pid))):
                 if kind == "old" and (p / "seq").is_dir() and not out.exists():
                     os.replace(p / "seq", out)      # killed between the two renames: restore the old output
                 shutil.rmtree(p, ignore_errors=True)

@@ -6,7 +6,7 @@ solvers or torch, so reading a sequence stays cheap. The formats are
 described in docs/design.md.
 """
 
-from formats.atomic import (atomic_path, check_output_file, check_output_folder, write_bytes, write_json,
+from formats.atomic import (atomic_path, check_output_file, check_output_folder, pid_alive, write_bytes, write_json,
                             write_text)
 from formats.errors import InputError, MissingFileError, read_input, read_json, read_toml
 from formats.frame import ANALYZER_CHANNELS, STOKES_CHANNELS, TRUTH_ATTRIBUTES, Frame, read_frame, write_frame
@@ -16,7 +16,7 @@ from formats.sequence import (SEQUENCE_FILE, Sequence, frame_filename, read_sequ
 from formats.library import (FORMAT, META_FIELDS, VERSION, Library, LibraryChunk, LibraryError, library_info,
                              merge_libraries, write_library)
 
-__all__ = ["check_output_file", "check_output_folder", "MIN_FRAME_PX", "check_frame_path",
+__all__ = ["pid_alive", "check_output_file", "check_output_folder", "MIN_FRAME_PX", "check_frame_path",
            "check_usable_frame", "max_polarized_fraction", "atomic_path", "write_bytes", "write_json", "write_text",
            "InputError", "MissingFileError", "read_input", "read_json", "read_toml",
            "ANALYZER_CHANNELS", "STOKES_CHANNELS", "TRUTH_ATTRIBUTES", "Frame", "read_frame", "write_frame",

@@ -16,7 +16,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
-__all__ = ["atomic_path", "check_output_file", "check_output_folder", "write_bytes", "write_json", "write_text"]
+__all__ = ["atomic_path", "check_output_file", "check_output_folder", "pid_alive", "write_bytes", "write_json",
+           "write_text"]
 
 
 def _umask() -> int:
@@ -25,7 +26,8 @@ def _umask() -> int:
     return mask
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` still runs (a writer whose temporaries must be left alone)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -40,7 +42,7 @@ def _remove_stale(folder: Path, name: str) -> None:
     head = f".{name}."
     for p in folder.glob(glob.escape(head) + "*"):
         pid = p.name[len(head):].split("-", 1)[0]
-        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)) and p.is_file():
+        if pid.isdigit() and int(pid) != os.getpid() and not pid_alive(int(pid)) and p.is_file():
             with contextlib.suppress(OSError):
                 p.unlink()
 

@@ -66,10 +66,6 @@ WORLD_VARIANTS: dict[str, dict[str, float]] = {
     "depth_3m": {"depth_m": 3.0},
     "single_scattering": {"max_depth": 2},
 }
-#: World field -> render_frame keyword (fields the renderer takes under another name).
-_RENDER_NAMES = {"tilt_deg": "surface_tilt_deg", "tilt_azimuth_deg": "surface_tilt_azimuth_deg"}
-_SCENE_FIELDS = ("sky_ratio", "depth_m", "tilt_deg", "tilt_azimuth_deg", "sky_dolp_max", "overcast_fraction",
-                 "sun_dimming", "wind_speed_m_s")
 #: Share of the day's samples a partial arc keeps (contiguous, random start).
 PARTIAL_SPAN = 0.5
 #: Lowest sun elevation of a test frame [°] (raised to tilt + 1° for a tilted surface).
@@ -220,25 +216,16 @@ def worlds_specs(variants: Sequence[str] | None = None, seed: int = EVAL_SEED,
 
 def render_kwargs(world: World) -> dict[str, float]:
     """The :func:`render.render_frame` keywords of a world's scene fields that the renderer accepts."""
-    import inspect
+    from render.library_build import world_render_kwargs
 
-    from render import render_frame
-
-    accepted = set(inspect.signature(render_frame).parameters)
-    out = {}
-    for f in _SCENE_FIELDS:
-        name = _RENDER_NAMES.get(f, f)
-        if name in accepted:
-            out[name] = float(getattr(world, f))
-    return out
+    return world_render_kwargs(world)
 
 
 def unrendered_fields(spec: TestSpec) -> list[str]:
     """World fields that differ from the default world but that the renderer cannot apply."""
-    kw = render_kwargs(spec.world)
-    base = World()
-    return [f for f in _SCENE_FIELDS if _RENDER_NAMES.get(f, f) not in kw
-            and getattr(spec.world, f) != getattr(base, f)]
+    from render.library_build import unrendered_world_fields
+
+    return unrendered_world_fields(spec.world)
 
 
 def rendered_world(spec: TestSpec) -> World:

@@ -34,7 +34,8 @@ from scenes import load_site
 from scenes.worlds import WORLD_FIELDS, World, clip_rng, load_prior
 
 __all__ = ["BuildConfig", "ClipSpec", "plan_clips", "build_library", "merge_parts", "parts_dir",
-           "parse_shard", "render_clip", "render_world_frame", "rendered_world_fields"]
+           "parse_shard", "render_clip", "render_world_frame", "rendered_world_fields", "unrendered_world_fields",
+           "world_render_kwargs"]
 
 #: World field -> RenderRequest field. Fields whose request field does not exist are not rendered.
 _RENDER_FIELDS = {"sky_ratio": "sky_ratio", "depth_m": "depth_m", "tilt_deg": "surface_tilt_deg",
@@ -168,6 +169,19 @@ def plan_clips(site_name: str, days: int, config: BuildConfig = BuildConfig()) -
     return clips
 
 
+def world_render_kwargs(world: World) -> dict[str, float]:
+    """The :func:`render.render_frame.render_frame` keywords of the world fields the renderer applies."""
+    have = _request_fields()
+    return {r: float(getattr(world, k)) for k, r in _RENDER_FIELDS.items() if r in have}
+
+
+def unrendered_world_fields(world: World) -> list[str]:
+    """World fields that differ from the default world but that the renderer cannot apply."""
+    have = _request_fields()
+    base = World()
+    return [k for k, r in _RENDER_FIELDS.items() if r not in have and getattr(world, k) != getattr(base, k)]
+
+
 def _rendered_world(world: World) -> World:
     """The world with the fields the renderer cannot apply set to their neutral (rendered) values."""
     have = _request_fields()
@@ -189,8 +203,7 @@ def render_world_frame(world: World, config: BuildConfig, seed: int, *, heading_
     from synth.aop3 import aop3_from_stokes, image_circle
 
     world = _rendered_world(world)
-    have = _request_fields()
-    extra = {r: float(getattr(world, k)) for k, r in _RENDER_FIELDS.items() if r in have}
+    extra = world_render_kwargs(world)
     sun = (dict(utc=utc, lat=lat, lon=lon) if utc is not None else
            dict(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg)))
     stokes, attrs = render_frame(**sun, heading_deg=float(heading_deg), water=world.water("world"),
