@@ -8,13 +8,15 @@ VENV       := .venv
 PY         := $(VENV)/bin/python
 LLVM_LIB   ?= /usr/lib/x86_64-linux-gnu/libLLVM-19.so
 PYTEST_ARGS ?= -n 2
+SEED       ?= 1
+TEST_FILES ?= $(wildcard tests/test_*.py)
 
 export DRJIT_LIBLLVM_PATH := $(LLVM_LIB)
 # Deterministic, quiet JAX on CPU.
 export JAX_PLATFORMS := cpu
 export XLA_PYTHON_CLIENT_PREALLOCATE := false
 
-.PHONY: demo test install llvm clean bench results
+.PHONY: demo test test-shuffled test-isolated install llvm clean bench results
 
 install: $(VENV)/.installed llvm
 
@@ -39,6 +41,25 @@ llvm:
 
 test: install
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The whole suite in a shuffled order (files, then the tests inside each): no test may
+# depend on another having run first. `make test-shuffled SEED=7` replays an order.
+test-shuffled: install
+	$(PY) -m pytest $(PYTEST_ARGS) -p no:cacheprovider --order random:$(SEED)
+
+# Each test file in its own pytest process: no file may depend on what another imported
+# or configured. Lists the files that fail and exits non-zero if any did.
+test-isolated: install
+	@failed=(); for f in $(TEST_FILES); do \
+	  start=$$SECONDS; \
+	  if out=$$($(PY) -m pytest -q -p no:cacheprovider "$$f" 2>&1); then \
+	    echo "ok   $$f ($$((SECONDS - start)) s)"; \
+	  else \
+	    failed+=("$$f"); echo "FAIL $$f ($$((SECONDS - start)) s)"; echo "$$out" | grep -E '^(E  |FAILED|ERROR)' | head -n 30 | sed 's/^/     /'; \
+	  fi; \
+	done; \
+	if [ $${#failed[@]} -gt 0 ]; then echo "failed in isolation: $${failed[*]}"; exit 1; fi; \
+	echo "every test file passes on its own"
 
 demo: install
 	$(VENV)/bin/polargeo demo --out demo_out

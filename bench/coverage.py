@@ -1,23 +1,33 @@
-"""Coverage of the reported 1σ / 2σ error ellipses of ``polargeo locate`` (analytic path).
+"""Coverage of the reported 1σ / 2σ error ellipses of ``polargeo locate``, per method.
 
 Renders small Mitsuba days in several worlds (sky DoLP, overcast share, sun
-dimming, water type and depth), fits every frame with the analytic frame fit
-exactly as :func:`polargeo.locate.fit_sequence` does, solves with the shared
-solver and asks how often the truth falls inside the reported 1σ and 2σ
-ellipses. For a 2-D Gaussian those fractions are 1 − e^(−1/2) = 39.3 % and
+dimming, water type and depth), locates every sequence with
+:func:`polargeo.locate.locate_sequence` — the pipeline behind ``polargeo
+locate`` — once per analytic-family method (``robust``, the default, and
+``analytic``), and asks how often the truth falls inside the reported 1σ and
+2σ ellipses. For a 2-D Gaussian those fractions are 1 − e^(−1/2) = 39.3 % and
 1 − e^(−2) = 86.5 %.
 
-Held-out discipline: the ellipse calibration of :mod:`inversion.ellipse_calibration`
-(its global factor) is chosen on the DEVELOPMENT worlds only (``--choose``);
-the report gives the coverage on the other worlds, which never influenced it.
+What the fit sees: pixels, masks, UTC times and the camera of each sequence,
+no water type (``locate_sequence`` reads the ``truth`` block only after the
+estimate, for ``error_km``, which is not stored). The truth used for scoring
+comes from the case list below.
+
+Held-out discipline: the calibration of :mod:`inversion.ellipse_calibration`
+(model-mismatch floor and the radii labelled 1σ and 2σ, per method) is
+chosen on the DEVELOPMENT worlds only (``choose``); the report gives the
+coverage on the other worlds, which never influenced it.
 
 Usage::
 
-    nice python bench/coverage.py run CACHE_DIR [--per-world N]   # render + fit (resumable), then report
-    nice python bench/coverage.py choose CACHE_DIR                 # print the factor the dev worlds call for
-    python bench/coverage.py --smoke                               # synthetic curves, no render, no report
+    nice python bench/coverage.py run CACHE_DIR      # render missing, fit (resumable), then report
+    nice python bench/coverage.py fit CACHE_DIR      # render missing and fit only
+    nice python bench/coverage.py choose CACHE_DIR   # print the calibration the dev worlds call for
+    python bench/coverage.py --smoke                 # synthetic curves, no render, no report
 
-Writes ``results/coverage/report.json`` (rows, aggregates, git commit, command).
+Fits are cached per (method, sequence) as ``CACHE_DIR/fits/METHOD/NAME.json``
+(written atomically, so a killed run resumes where it stopped). Writes
+``results/coverage/report.json`` (rows, aggregates, git commit, command).
 """
 
 from __future__ import annotations
@@ -46,10 +56,11 @@ WORLDS = {
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 16          # sequences per development world
 N_TEST = 25         # sequences per reported world (4 x 25 = 100)
-P1, P2 = 1 - np.exp(-0.5), 1 - np.exp(-2.0)
+#: The analytic-family methods a user can pick (each goes through the shared solver).
+METHODS = ("robust", "analytic")
 
 
-def _cases(per_world: int | None):
+def _cases(per_world: int | None = None):
     """Deterministic (name, world, lat, lon, day) per world: seeded, places spread over the globe."""
     out = []
     for w_i, world in enumerate(WORLDS):
@@ -64,155 +75,198 @@ def _cases(per_world: int | None):
     return out
 
 
-def _curve_path(cache: Path, name: str) -> Path:
-    return cache / "curves" / f"{name}.json"
+def _fit_path(cache: Path, method: str, name: str) -> Path:
+    return cache / "fits" / method / f"{name}.json"
 
 
-def _smoke_rows() -> list[dict]:
-    """Two synthetic curves (ephemeris + seeded noise, no render, no fit): exercises solve and report only."""
-    import jax
-
-    from physics.ephemeris import sun_position
-    from physics.utc import format_utc, parse_utc
-
-    rows = []
-    for k, world in enumerate(("dev_clear", "hazy_sky")):
-        utc = parse_utc([f"2025-06-01T{h:02d}:00:00Z" for h in range(12, 22)])
-        with jax.enable_x64(True):
-            el = np.asarray(sun_position(utc, 30.0, -60.0)[0])
-        el = el + np.random.default_rng(k).normal(0, 0.5, el.size)
-        rows.append({"name": f"{world}_smoke", "world": world, "lat": 30.0, "lon": -60.0, "day": "2025-06-01",
-                     "utc": format_utc(utc), "elevation_deg": el.tolist(), "sigma_deg": [0.5] * el.size,
-                     "used": [bool(e > 5) for e in el]})
-    return rows
+def _geo_record(geo) -> dict:
+    """What the calibration and the scoring need of a Geolocation, JSON-ready (no truth)."""
+    return geo.to_dict() | {"weights": [float(w) for w in geo.weights]}
 
 
-def prepare(cache: Path, per_world: int | None = None) -> list[dict]:
-    """Render (resumable) and fit each case; the fitted curve is cached as JSON."""
-    import jax
+def geolocation_from_record(d: dict):
+    """Rebuild the :class:`inversion.geolocation_result.Geolocation` of a cached fit."""
+    from inversion.geolocation_result import Ellipse, Geolocation, Mode
 
-    from formats import write_json
-    from physics.utc import format_utc
-    from polargeo.locate import fit_sequence
+    ell = Ellipse(*(float(d[k]) for k in ("sigma_ns_km", "sigma_ew_km", "semi_major_km", "semi_minor_km",
+                                          "orientation_deg")))
+    nan = float("nan")
+    modes = tuple(Mode(m["lat"], m["lon"], m["cost"]) for m in d["modes"])
+    return Geolocation(lat_deg=d["lat"], lon_deg=d["lon"], cost=d["cost"], chi2_reduced=d["chi2_reduced"],
+                       cov_deg2=np.array(d["cov_latlon_deg2"], float), ellipse=ell,
+                       crlb_deg2=np.full((2, 2), nan), crlb_ellipse=Ellipse(**{k: float(v) for k, v in d["crlb"].items()}),
+                       residuals_deg=np.array([nan if r is None else r for r in d["residuals_deg"]], float),
+                       weights=np.array(d["weights"], float), modes=modes,
+                       second=None if d["second"] is None else Mode(d["second"]["lat"], d["second"]["lon"],
+                                                                    d["second"]["cost"]),
+                       ambiguous=d["ambiguous"], ill_posed=d["ill_posed"], reasons=tuple(d["reasons"]),
+                       converged=d["converged"], n_samples=d["n_samples"], span_h=d["span_h"],
+                       covariance_scaling=d["covariance_scaling"], loss=d["loss"])
+
+
+def render_missing(cache: Path, cases) -> None:
+    """Render the sequences the cache lacks (resumable; the shipped cache has them all)."""
+    missing = [(i, c) for i, c in enumerate(cases) if not (cache / "seq" / c[0] / "sequence.json").is_file()]
+    if not missing:
+        return
     from render import render_sequence
 
-    cases = _cases(per_world)
-    (cache / "curves").mkdir(parents=True, exist_ok=True)
-    rows = []
-    t0 = time.time()
-    for i, (name, world, lat, lon, day) in enumerate(cases):
-        cp = _curve_path(cache, name)
-        if cp.is_file():
-            rows.append(json.loads(cp.read_text()))
-            continue
-        folder = cache / "seq" / name
-        kw = dict(RENDER, **WORLDS[world])
-        if not (folder / "sequence.json").is_file():
-            render_sequence(folder, lat=lat, lon=lon, day=day, seed=i, **kw)
-        with jax.enable_x64(False):
-            seq, curve = fit_sequence(folder)
-        row = {"name": name, "world": world, "lat": lat, "lon": lon, "day": day,
-               "utc": [format_utc(t) for t in seq.utc], "elevation_deg": [float(v) for v in curve.elevation_deg],
-               "sigma_deg": [float(v) for v in curve.sigma_deg], "used": [bool(v) for v in curve.used]}
-        write_json(cp, row)
-        rows.append(row)
-        print(f"[{i + 1}/{len(cases)}] {name} {time.time() - t0:.0f}s", flush=True)
-    return rows
+    for i, (name, world, lat, lon, day) in missing:
+        render_sequence(cache / "seq" / name, lat=lat, lon=lon, day=day, seed=i, **dict(RENDER, **WORLDS[world]))
+        print(f"rendered {name}", flush=True)
 
 
-def solve(rows: list[dict]) -> list[dict]:
-    """Solve every cached curve; adds the raw covariance, residuals and the error vector [km]."""
-    import jax
+def fit_all(cache: Path, cases, methods=METHODS, *, progress: bool = True) -> dict[str, dict[str, dict]]:
+    """Locate every cached sequence with every method; {method: {name: record}} (cached per fit)."""
+    from formats import write_json
+    from polargeo.locate import locate_sequence
+    from polargeo.report import rich_progress
 
-    from inversion.geolocate import geolocate
-    from physics.geodesy import geodesic_distance_km
-
-    out = []
-    for r in rows:
-        used = np.array(r["used"])
-        if used.sum() < 3:
-            out.append(dict(r, solved=False))
-            continue
-        with jax.enable_x64(True):
-            g = geolocate(r["utc"], np.array(r["elevation_deg"]), np.array(r["sigma_deg"]), mask=used)
-        # Error vector in local north/east km (small-angle, at the truth).
-        km_per_deg = 111.195
-        dn = (r["lat"] - g.lat_deg) * km_per_deg
-        de = ((r["lon"] - g.lon_deg + 180) % 360 - 180) * km_per_deg * np.cos(np.radians(r["lat"]))
-        out.append(dict(r, solved=True, lat_hat=g.lat_deg, lon_hat=g.lon_deg,
-                        error_km=float(geodesic_distance_km(r["lat"], r["lon"], g.lat_deg, g.lon_deg)),
-                        err_ne_km=[float(dn), float(de)], geolocation=g))
+    out: dict[str, dict[str, dict]] = {m: {} for m in methods}
+    bar, tick = rich_progress("locate", disable=not progress, stderr=True)
+    with bar:
+        for m in methods:
+            (cache / "fits" / m).mkdir(parents=True, exist_ok=True)
+            for i, (name, *_rest) in enumerate(cases):
+                path = _fit_path(cache, m, name)
+                if not path.is_file():
+                    t0 = time.perf_counter()
+                    try:
+                        res = locate_sequence(cache / "seq" / name, method=m)
+                        rec = {"name": name, "method": m, "solved": True, "geolocation": _geo_record(res.geolocation),
+                               "used": [bool(u) for u in res.curve.used], "nuisances": res.curve.nuisances}
+                    except ValueError as exc:          # too few usable frames: counted as unsolved
+                        rec = {"name": name, "method": m, "solved": False, "error": str(exc).splitlines()[0]}
+                    rec["seconds"] = round(time.perf_counter() - t0, 2)
+                    write_json(path, rec)
+                out[m][name] = json.loads(path.read_text())
+                tick(m, i, len(cases))
     return out
 
 
-def _d2(row, factor: float) -> float:
-    """Squared Mahalanobis distance of the truth under the (calibrated) ellipse covariance."""
-    from inversion.ellipse_calibration import calibrate_geolocation
+def _smoke_fits(cases) -> dict[str, dict[str, dict]]:
+    """Synthetic curves (ephemeris + seeded noise, no render, no frame fit) through the shared solver."""
+    import jax
 
-    g = calibrate_geolocation(row["geolocation"], factor=factor)
-    cov = _cov_ne_km2(g.cov_deg2, row["lat"])
-    e = np.array(row["err_ne_km"])
-    try:
-        return float(e @ np.linalg.solve(cov, e))
-    except np.linalg.LinAlgError:
-        return float("inf")
+    from inversion.geolocate import geolocate
+    from physics.ephemeris import sun_position
+    from physics.utc import parse_utc
 
-
-def _cov_ne_km2(cov_deg2, lat):
-    k = 111.195
-    j = np.diag([k, k * np.cos(np.radians(lat))])
-    return j @ np.asarray(cov_deg2) @ j.T
-
-
-def _coverage(rows, factor):
-    d2 = np.array([_d2(r, factor) for r in rows])
-    return d2, float(np.mean(d2 <= 1.0)), float(np.mean(d2 <= 4.0))
+    recs = {}
+    for k, (name, world, lat, lon, day) in enumerate(cases):
+        utc = parse_utc([f"{day}T{h:02d}:00:00Z" for h in range(0, 24)])
+        with jax.enable_x64(True):
+            el = np.asarray(sun_position(utc, lat, lon)[0])
+            el = el + np.random.default_rng(k).normal(0, 0.5, el.size)
+            g = geolocate(utc, el, np.full(el.size, 0.5), mask=el > 5)
+        recs[name] = {"name": name, "method": "robust", "solved": True, "geolocation": _geo_record(g)}
+    return {"robust": recs}
 
 
-def choose_factor(solved: list[dict]) -> float:
-    """The global ellipse factor the DEVELOPMENT worlds call for: 2σ coverage closest to 86.5 %."""
-    dev = [r for r in solved if r["world"].startswith("dev_") and r["solved"]]
-    grid = np.round(np.arange(1.0, 8.01, 0.25), 2)
-    scores = [abs(_coverage(dev, f)[2] - P2) + 0.5 * abs(_coverage(dev, f)[1] - P1) for f in grid]
-    return float(grid[int(np.argmin(scores))])
+def score(cases, fits: dict[str, dict[str, dict]]) -> dict[str, list[dict]]:
+    """Per method: rows with the truth, the estimate, its error [km] and error vector (north, east) [km]."""
+    from inversion.ellipse_calibration import local_north_east_km
+    from physics.geodesy import geodesic_distance_km
+
+    out = {}
+    for m, recs in fits.items():
+        rows = []
+        for name, world, lat, lon, day in cases:
+            r = recs.get(name)
+            if r is None:
+                continue
+            row = {"name": name, "world": world, "lat": lat, "lon": lon, "day": day, "solved": bool(r["solved"])}
+            if r["solved"]:
+                g = geolocation_from_record(r["geolocation"])
+                row.update(geolocation=g, lat_hat=g.lat_deg, lon_hat=g.lon_deg,
+                           error_km=float(geodesic_distance_km(lat, lon, g.lat_deg, g.lon_deg)),
+                           err_ne_km=local_north_east_km(g.lat_deg, g.lon_deg, lat, lon))
+            rows.append(row)
+        out[m] = rows
+    return out
 
 
-def report(solved: list[dict], command: str) -> dict:
-    from inversion.ellipse_calibration import CALIBRATION_FACTOR, calibrate_geolocation
+def _dev(rows):
+    return [r for r in rows if r["world"].startswith("dev_") and r["solved"]]
 
-    def agg(rows, factor):
-        rows = [r for r in rows if r["solved"]]
-        if not rows:
-            return None
-        d2, c1, c2 = _coverage(rows, factor)
-        return {"n": len(rows), "cover_1sigma": round(c1, 3), "cover_2sigma": round(c2, 3),
-                "median_error_km": round(float(np.median([r["error_km"] for r in rows])), 1),
-                "flagged_mismatch": int(sum(calibrate_geolocation(r["geolocation"]).model_mismatch for r in rows))}
 
-    test = [r for r in solved if not r["world"].startswith("dev_")]
-    per_world = {w: {"calibrated": agg([r for r in solved if r["world"] == w], CALIBRATION_FACTOR),
-                     "uncalibrated": agg([r for r in solved if r["world"] == w], None)} for w in WORLDS}
-    rows_out = []
-    for r in solved:
-        row = {k: r[k] for k in ("name", "world", "lat", "lon", "day")}
-        if r["solved"]:
-            c = calibrate_geolocation(r["geolocation"])
-            row.update(lat_hat=round(r["lat_hat"], 4), lon_hat=round(r["lon_hat"], 4),
-                       error_km=round(r["error_km"], 2), d2_calibrated=round(_d2(r, CALIBRATION_FACTOR), 4),
-                       d2_uncalibrated=round(_d2(r, None), 4), semi_major_km=round(c.ellipse.semi_major_km, 1),
-                       chi2_reduced=round(float(r["geolocation"].chi2_reduced), 3),
-                       residual_lag1=round(c.residual_lag1, 3), model_mismatch=c.model_mismatch)
-        rows_out.append(row)
+def choose(scored: dict[str, list[dict]]) -> dict:
+    """Per method, the calibration the DEVELOPMENT worlds call for (:func:`choose_calibration`)."""
+    from inversion.ellipse_calibration import choose_calibration
+
+    out = {}
+    for m, rows in scored.items():
+        dev = _dev(rows)
+        out[m] = choose_calibration([r["geolocation"] for r in dev], [r["err_ne_km"] for r in dev], method=m,
+                                    chosen_on=sorted({r["world"] for r in dev}))
+    return out
+
+
+def _agg(rows, m, which: str):
+    from inversion.ellipse_calibration import COVERAGE_LEVELS, calibrate_geolocation, coverage_radii
+
+    solved = [r for r in rows if r["solved"]]
+    if not rows:
+        return None
+    cov = [coverage_radii(r["geolocation"], r["err_ne_km"], method=m, raw=which == "uncalibrated") for r in solved]
+    inside = np.array([[c[1] <= 1.0, c[2] <= 1.0] for c in cov], float).reshape(-1, 2)
+    flagged = np.array([calibrate_geolocation(r["geolocation"], method=m).model_mismatch for r in solved], bool)
+    # An unsolved sequence reports no ellipse: it counts as not covered.
+    n = len(rows)
+    return {"n": n, "n_solved": len(solved),
+            "cover_1sigma": round(float(inside[:, 0].sum() / n), 3), "cover_2sigma": round(float(inside[:, 1].sum() / n), 3),
+            "nominal": {"cover_1sigma": round(COVERAGE_LEVELS[0], 3), "cover_2sigma": round(COVERAGE_LEVELS[1], 3)},
+            "median_error_km": round(float(np.median([r["error_km"] for r in solved])), 1) if solved else None,
+            "median_semi_major_1sigma_km": round(float(np.median(
+                [calibrate_geolocation(r["geolocation"], method=m).ellipse.semi_major_km for r in solved])), 1)
+            if solved and which == "calibrated" else None,
+            "flagged_mismatch": int(flagged.sum()),
+            # Is the flag informative? Coverage among the flagged and the unflagged estimates.
+            "cover_2sigma_flagged": round(float(inside[flagged, 1].mean()), 3) if flagged.any() else None,
+            "cover_2sigma_unflagged": round(float(inside[~flagged, 1].mean()), 3) if (~flagged).any() else None}
+
+
+def report(scored: dict[str, list[dict]], command: str) -> dict:
+    """The coverage per method: held out (all non-dev worlds), per world, and per row."""
+    import dataclasses
+
+    from inversion.ellipse_calibration import CALIBRATIONS, calibrate_geolocation, coverage_radii
+
+    methods = {}
+    for m, rows in scored.items():
+        test = [r for r in rows if not r["world"].startswith("dev_")]
+        per_world = {w: {k: _agg([r for r in rows if r["world"] == w], m, k) for k in ("calibrated", "uncalibrated")}
+                     for w in WORLDS}
+        rows_out = []
+        for r in rows:
+            row = {k: r[k] for k in ("name", "world", "lat", "lon", "day", "solved")}
+            if r["solved"]:
+                c = calibrate_geolocation(r["geolocation"], method=m)
+                _, q1, q2 = coverage_radii(r["geolocation"], r["err_ne_km"], method=m)
+                row.update(lat_hat=round(r["lat_hat"], 4), lon_hat=round(r["lon_hat"], 4),
+                           error_km=round(r["error_km"], 2), err_ne_km=[round(v, 2) for v in r["err_ne_km"]],
+                           in_1sigma=bool(q1 <= 1.0), in_2sigma=bool(q2 <= 1.0),
+                           semi_major_1sigma_km=round(c.ellipse.semi_major_km, 1),
+                           semi_major_2sigma_km=round(c.ellipse_2sigma.semi_major_km, 1),
+                           solver_semi_major_km=round(r["geolocation"].ellipse.semi_major_km, 1),
+                           chi2_reduced=round(float(r["geolocation"].chi2_reduced), 3),
+                           residual_lag1=round(c.residual_lag1, 3), model_mismatch=c.model_mismatch)
+            rows_out.append(row)
+        cal = CALIBRATIONS.get(m)
+        methods[m] = {"calibration": None if cal is None else dataclasses.asdict(cal),
+                      "held_out": {k: _agg(test, m, k) for k in ("calibrated", "uncalibrated")},
+                      "per_world": per_world, "rows": rows_out}
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     except OSError:
         commit = None
     return {"command": command, "git_commit": commit, "render": RENDER, "worlds": WORLDS,
-            "development_worlds": [w for w in WORLDS if w.startswith("dev_")],
-            "calibration_factor": CALIBRATION_FACTOR, "gaussian_2d": {"cover_1sigma": round(P1, 3),
-                                                                     "cover_2sigma": round(P2, 3)},
-            "held_out": {"calibrated": agg(test, CALIBRATION_FACTOR), "uncalibrated": agg(test, None)},
-            "per_world": per_world, "rows": rows_out}
+            "development_worlds": [w for w in WORLDS if w.startswith("dev_")], "methods": methods}
+
+
+def _summary(rep: dict) -> dict:
+    return {m: {"held_out": v["held_out"], "per_world": {w: a["calibrated"] for w, a in v["per_world"].items()}}
+            for m, v in rep["methods"].items()}
 
 
 def main(argv: list[str]) -> int:
@@ -220,22 +274,29 @@ def main(argv: list[str]) -> int:
     args = [a for a in argv if a != "--smoke"]
     mode = args[0] if args else "run"
     cache = Path(args[1]) if len(args) > 1 else ROOT / "out" / "coverage"
-    per_world = int(args[args.index("--per-world") + 1]) if "--per-world" in args else None
-    rows = _smoke_rows() if smoke else prepare(cache, per_world)
-    solved = solve(rows)
-    if mode == "choose":
-        print(f"development worlds call for factor {choose_factor(solved)}")
-        return 0
-    rep = report(solved, "python bench/coverage.py " + " ".join(argv))
+    cases = _cases(2 if smoke else None)
     if smoke:
-        print(json.dumps(rep["held_out"] | {"per_world": rep["per_world"]})[:400])
+        fits = _smoke_fits(cases)
+    else:
+        render_missing(cache, cases)
+        fits = fit_all(cache, cases)
+        if mode == "fit":
+            return 0
+    scored = score(cases, fits)
+    if mode == "choose":
+        for m, cal in choose(scored).items():
+            print(f"{m}: {cal!r}")
+        return 0
+    rep = report(scored, "python bench/coverage.py " + " ".join(argv))
+    if smoke:
+        print(json.dumps(_summary(rep))[:600])
         return 0
     from formats import write_json
 
     out = ROOT / "results" / "coverage" / "report.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, rep)
-    print(json.dumps({"held_out": rep["held_out"], "per_world": rep["per_world"]}, indent=1))
+    print(json.dumps(_summary(rep), indent=1))
     return 0
 
 

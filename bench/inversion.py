@@ -1,4 +1,4 @@
-"""Benchmark of the inversion: per-frame analytic fit and the shared geolocation solver.
+"""Benchmark of the inversion: per-frame fits, the shared geolocation solver, and ``polargeo locate``.
 
 Prints, for the default JAX configuration (float32; ``--x64`` for float64):
 
@@ -8,19 +8,38 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
 - solver: ms/sequence for 64-sample daylight curves at random places (goal
   ≤ 10 ms/sequence on 2 cores), and the ratio to one evaluation of the
   objective on the 2° global grid with all 64 samples in float64 (the naive
-  global search, the baseline).
+  global search, the baseline);
+- sequence fit: ms/frame of the default robust fit
+  (:func:`inversion.sequence_fit.fit_sequence`) on a 64-frame 64x64
+  sequence, and its ratio to the single-scattering frame fit of the same
+  frames (the baseline, same process; goal: ratio ≤ 2);
+- locate: wall time of ``polargeo locate SEQUENCE --json`` as a fresh
+  process, cold (an empty JAX compilation cache) and warm (a second call
+  with the cache the first one filled; goal ≤ 5 s on 2 cores).
+
+The sequence is synthetic, written in the sequence-folder format from the
+robust forward model itself (:class:`inversion.sequence_fit.RobustModel`:
+sun with particles plus scattered Rayleigh skylight, nuisances away from
+the priors' centres) along a real day's solar track at 24.66° N 81.45° W on
+2025-12-20, with Poisson analyzer noise (2000 e⁻ at the brightest pixel,
+seed 0); ``--sequence FOLDER`` times a sequence of your own instead (e.g.
+``demo_out/sequence``, a Mitsuba render). It is written once under
+``--work`` and reused.
 
 Wall-clock medians over ``--repeat`` runs after a warm-up (compile) run;
 CPU time is printed beside it (on a loaded machine wall > CPU / cores).
 
-Usage: ``python bench/inversion.py [--x64] [--repeat 5] [--sequences 32] [--smoke]``
+Usage: ``python bench/inversion.py [--x64] [--repeat 5] [--sequences 32] [--sequence FOLDER]
+[--work DIR] [--smoke]``
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -125,11 +144,89 @@ def bench_solver(repeat, n_seq):
     print(f"  accuracy at 1 deg i.i.d. noise: median error {np.median(errs):.0f} km")
 
 
+#: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP).
+SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7}
+SYNTHETIC_PLACE = (24.66, -81.45, "2025-12-20")
+
+
+def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
+    """Write (once) the module docstring's synthetic sequence into ``folder``; returns the folder."""
+    import jax.numpy as jnp
+
+    from formats import read_sequence, write_sequence
+    from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded
+    from physics import add_shot_noise
+    from physics.fisheye import FisheyeCamera
+    from physics.skylight import skylight_table
+
+    folder = Path(folder)
+    try:
+        seq = read_sequence(folder)
+        if len(seq) == frames and seq.camera.width == size:
+            return folder
+    except (OSError, ValueError):
+        pass
+    lat, lon, day = SYNTHETIC_PLACE
+    t, e = _daylight(lat, lon, day, n=frames)
+    heading = np.linspace(30.0, 300.0, frames)        # the sun's heading relative to the camera [°]
+    cam = FisheyeCamera.square(size)
+    model = RobustModel()
+    margs = (jnp.asarray(_unbounded([SYNTHETIC_NUISANCES[k] for k in NUISANCES])),
+             jnp.asarray(skylight_table(model.n_water).values))
+    s = np.stack([np.asarray(model.stokes(float(a), float(b), cam, margs)) for a, b in zip(e, heading)])
+    s = np.concatenate([s, np.zeros(s.shape[:-1] + (1,))], axis=-1)
+    s = add_shot_noise(s, 2000.0, np.random.default_rng(seed)).astype(np.float32)
+    write_sequence(folder, s, t, cam, truth={"lat": lat, "lon": lon})
+    return folder
+
+
+def bench_sequence_fit(repeat, folder):
+    from formats import read_sequence
+    from inversion.frame_fit import fit_frames
+    from inversion.sequence_fit import fit_sequence
+
+    seq = read_sequence(folder)
+    S, M = seq.load(check=True)
+    n = len(seq)
+    base_wall, base_cpu = _timed(lambda: fit_frames(S, seq.camera, M), repeat)
+    rob_wall, rob_cpu = _timed(lambda: fit_sequence(S, seq.camera, M), repeat)
+    print(f"sequence fit {seq.camera.width}x{seq.camera.height}, {n} frames ({folder}):")
+    print(f"  robust (default): {rob_wall / n * 1e3:7.2f} ms/frame wall ({rob_cpu / n * 1e3:.2f} ms CPU)")
+    print(f"  baseline single-scattering frame fit: {base_wall / n * 1e3:7.2f} ms/frame wall "
+          f"({base_cpu / n * 1e3:.2f} ms CPU) -> robust = {rob_wall / base_wall:.2f}x the frame fit   goal <= 2")
+
+
+def bench_locate(folder, method="robust"):
+    """``polargeo locate FOLDER --json`` in fresh processes: cold (empty JAX cache), then warm."""
+    import json
+
+    cmd = [sys.executable, "-c", "import sys; from polargeo.cli import main; main(sys.argv[1:])",
+           "locate", str(folder), "--json", "--method", method]
+    with tempfile.TemporaryDirectory(prefix="polargeo-jax-cache-") as cache:
+        env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PLATFORMS="cpu")
+        env.pop("POLARGEO_NO_JAX_CACHE", None)
+        walls, est = [], None
+        for _ in range(2):
+            t = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+            walls.append(time.perf_counter() - t)
+            if p.returncode != 0:
+                raise SystemExit(f"polargeo locate failed ({p.returncode}): {p.stderr.strip()[-500:]}")
+            est = json.loads(p.stdout)["properties"]
+    print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {walls[1]:.1f} s wall   "
+          f"goal warm <= 5")
+    print(f"  estimate lat {est['lat']:.4f} lon {est['lon']:.4f}, sigma NS/EW {est['sigma_ns_km']:.1f}/"
+          f"{est['sigma_ew_km']:.1f} km, error {est['error_km']:.1f} km")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--x64", action="store_true", help="float64 frame fit (the solver always runs in float64)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--sequences", type=int, default=32)
+    ap.add_argument("--sequence", help="time this sequence folder instead of the synthetic one")
+    ap.add_argument("--work", default=os.path.join(tempfile.gettempdir(), "polargeo-bench"),
+                    help="folder for the synthetic sequence (written once, reused)")
     ap.add_argument("--smoke", action="store_true", help="tiny sizes: checks that the script runs (seconds)")
     a = ap.parse_args(argv)
     if a.smoke:
@@ -143,6 +240,13 @@ def main(argv=None):
           f"frame fit in {'float64' if a.x64 else 'float32'}")
     bench_frame_fit(a.repeat, **({"frames": 4, "size": 16} if a.smoke else {}))
     bench_solver(a.repeat, a.sequences)
+    if a.sequence:
+        folder = Path(a.sequence)
+    else:
+        frames, size = (8, 16) if a.smoke else (64, 64)
+        folder = synthetic_sequence(Path(a.work) / f"synthetic_{frames}x{size}", frames, size)
+    bench_sequence_fit(a.repeat, folder)
+    bench_locate(folder, "analytic" if a.smoke else "robust")
 
 
 if __name__ == "__main__":

@@ -1,32 +1,69 @@
 """An error ellipse that stays honest when the elevation model does not fit.
 
-The solver's covariance assumes independent elevation errors of the stated
+The solver's covariance Σ assumes independent elevation errors of the stated
 sigmas (inflated by the Birge ratio when the scatter is larger). Under model
-mismatch the errors of neighbouring frames are not independent: the fitted
-elevation curve is biased by a smooth function of the sun's elevation, and
-the residuals of the solution run in long same-sign stretches. Two
-corrections follow:
+mismatch that is too optimistic in two ways that no residual fully shows,
+and the errors are heavier-tailed than a Gaussian: most days land within the
+solver's ellipse scaled by a modest factor, a few land far outside it. The
+calibrated uncertainty is built in three steps, all in local (north, east)
+kilometres at the estimate:
 
 1. **Serial correlation.** With residuals that behave like an AR(1) series
    of lag-1 correlation ρ, the variance of a least-squares estimate grows by
-   (1 + ρ) / (1 − ρ) (the effective sample size n·(1 − ρ)/(1 + ρ)); ρ is
-   estimated from the solution's residuals and the factor capped so that
-   never fewer than three effective samples remain.
-2. **A global factor** k on the ellipse axes for what no residual can show
-   (a bias shared by the whole day moves the position without leaving
-   residuals). k is chosen once, on development worlds only, by the coverage
-   script ``bench/coverage.py choose``; :data:`CALIBRATION_FACTOR` is that
-   value.
+   b = (1 + ρ) / (1 − ρ) (the effective sample size n·(1 − ρ)/(1 + ρ),
+   Bartlett [1]_); ρ is estimated from the solution's residuals and b capped
+   so that never fewer than three effective samples remain.
+2. **A model-mismatch floor.** A bias shared by the whole day (the
+   elevation model's error at this water and sky, or a wrong basin of the
+   solver) moves the position by an amount that does not shrink with the
+   frame noise. It enters as C = b·J Σ Jᵀ + s²·I, with J the local
+   km-per-degree Jacobian and s [km] the floor, added in quadrature in
+   every direction. A floor far above the solver's axes turns the ellipses
+   into circles whose radii are quantiles of the error distance.
+3. **Per-level conformal radii.** The truth's Mahalanobis radius under C,
+   d = √(eᵀ C⁻¹ e), is the conformity score of split conformal prediction
+   (Vovk, Gammerman & Shafer [2]_; Angelopoulos & Bates [3]_). On the
+   development sequences, the radius r_p is the ⌈(n + 1)·p⌉-th smallest
+   score for p = 39.3 % and 86.5 % (a 2-D Gaussian's 1σ and 2σ contents,
+   1 − e^(−1/2) and 1 − e^(−2)). The ellipse reported as "1σ" is
+   {x : xᵀ C⁻¹ x ≤ r₁²} and the "2σ" ellipse the one of radius r₂: each is
+   labelled by its coverage, not by a Gaussian multiple, so heavy tails
+   (r₂ / r₁ > 2) are honoured at both levels at once, which no single
+   factor can do. For exchangeable sequences split conformal radii cover at
+   least p (and less than p + 1/(n + 1)); across worlds that differ from the
+   development ones it is an approximation, measured by ``bench/coverage.py``.
+
+The floor is chosen with the radii, on the development worlds only, as the
+one (on a fixed grid) whose conformal 2σ ellipses have the smallest mean
+log area: the efficiency criterion of conformal prediction ([3]_ §1: among
+valid sets prefer the smallest), with the geometric mean so that a few huge
+ellipses do not dominate. A scale on the axes would be redundant (the radii
+carry it). For a well-calibrated Gaussian estimator the floor stays near 0
+and the radii near 1 and 2 (tested).
+
+The constants are stored per method (:data:`CALIBRATIONS`) because the
+robust and the single-scattering fits err differently; a method without
+constants of its own uses the default method's and says so
+(:attr:`CalibratedEllipse.calibration_method`).
 
 An estimate is flagged ``model_mismatch`` when its residuals say the model
 does not describe the data: a robust reduced χ² far above 1 or strongly
-serially correlated residuals.
+serially correlated residuals. The flag cannot see a wrong basin that fits
+the curve well (small residuals, a position thousands of km off); the
+solver's ``ambiguous`` and ``second_mode`` speak to that, and the floor and
+2σ radius absorb it in the coverage.
 
 References
 ----------
 .. [1] Bartlett, M. S., "Some aspects of the time-correlation problem in
    regard to tests of significance", J. R. Stat. Soc. 98, 536-543 (1935).
-.. [2] Aghajanzadeh et al., "Global Underwater Geolocation from Time-Lapse
+.. [2] Vovk, V., Gammerman, A. & Shafer, G., *Algorithmic Learning in a
+   Random World*, Springer (2005), ch. 2 and 4 (inductive conformal
+   prediction).
+.. [3] Angelopoulos, A. N. & Bates, S., "A Gentle Introduction to Conformal
+   Prediction and Distribution-Free Uncertainty Quantification",
+   arXiv:2107.07511 (2021), §1-2.
+.. [4] Aghajanzadeh et al., "Global Underwater Geolocation from Time-Lapse
    Polarization Imagery".
 """
 
@@ -34,22 +71,70 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
 from inversion.geolocation_result import Ellipse, Geolocation, _ellipses
 
-__all__ = ["CALIBRATION_FACTOR", "MISMATCH_CHI2", "MISMATCH_LAG1", "CalibratedEllipse", "calibrate_geolocation",
-           "residual_lag1"]
+__all__ = ["CALIBRATIONS", "CALIBRATION_FACTOR", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MISMATCH_CHI2",
+           "MISMATCH_LAG1", "CalibratedEllipse", "EllipseCalibration", "calibrate_geolocation", "choose_calibration",
+           "conformal_quantile", "coverage_radii", "ground_covariance_km2", "local_north_east_km", "residual_lag1"]
 
-#: Global ellipse-axis factor k, chosen on the development worlds of bench/coverage.py (never the reported ones).
-CALIBRATION_FACTOR = 2.0
+#: Probability content of a 2-D Gaussian's 1σ and 2σ ellipses: 1 − e^(−r²/2) for r = 1, 2.
+COVERAGE_LEVELS = (1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0))
 #: Robust reduced χ² above which the residual scatter says the sigmas (or the model) are wrong.
 MISMATCH_CHI2 = 9.0
 #: Lag-1 residual correlation above which the residuals are systematic rather than noise.
 MISMATCH_LAG1 = 0.6
 #: The serial-correlation inflation keeps at least this many effective samples.
 MIN_EFFECTIVE_SAMPLES = 3.0
+#: Candidate model-mismatch floors s [km] searched by :func:`choose_calibration`.
+FLOOR_GRID_KM = tuple(float(v) for v in np.r_[0.0, 2.0 ** np.arange(0, 13.01, 0.125)])
+
+
+@dataclasses.dataclass(frozen=True)
+class EllipseCalibration:
+    """Constants of the calibrated ellipse of one method, chosen on development worlds.
+
+    Attributes
+    ----------
+    method : str
+        The estimator they were chosen for.
+    floor_km : float
+        Model-mismatch floor s added in quadrature to every direction [km].
+    radius_1sigma, radius_2sigma : float
+        Mahalanobis radii (under k²·b·JΣJᵀ + s²I) of the ellipses reported as
+        1σ and 2σ [-]; 1 and 2 for a calibrated Gaussian.
+    scale : float
+        Factor k on the solver's (serial-inflated) ellipse axes [-].
+    n_dev : int
+        Development sequences they were chosen on.
+    chosen_on : tuple of str
+        The development worlds.
+    """
+
+    method: str
+    floor_km: float
+    radius_1sigma: float
+    radius_2sigma: float
+    scale: float = 1.0
+    n_dev: int = 0
+    chosen_on: tuple[str, ...] = ()
+
+
+#: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only.
+CALIBRATIONS: dict[str, EllipseCalibration] = {
+    "robust": EllipseCalibration("robust", floor_km=8192.0, radius_1sigma=0.014443056756777919,
+                                 radius_2sigma=0.49624264438006055, n_dev=32, chosen_on=("dev_clear", "dev_coastal")),
+    "analytic": EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=1.26853506633074,
+                                   radius_2sigma=8.828158975043511, n_dev=32, chosen_on=("dev_clear", "dev_coastal")),
+}
+#: The method whose constants apply when none is named (``polargeo locate``'s default).
+DEFAULT_CALIBRATION_METHOD = "robust"
+#: The default method's 1σ axis factor k·r₁ (kept for callers of the former single global factor).
+CALIBRATION_FACTOR = CALIBRATIONS[DEFAULT_CALIBRATION_METHOD].scale * CALIBRATIONS[DEFAULT_CALIBRATION_METHOD].radius_1sigma
+_UNSET = object()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,17 +144,27 @@ class CalibratedEllipse:
     Attributes
     ----------
     cov_deg2 : numpy.ndarray [2, 2]
-        Calibrated (lat, lon) covariance [°²].
+        Covariance of (lat, lon) whose 1-σ ellipse is the reported 1σ ellipse [°²].
     ellipse : Ellipse
-        Its 1-σ ellipse on the ground [km].
+        The reported 1σ ellipse on the ground [km] (coverage ``coverage[0]``).
     inflation : float
-        Variance factor applied (serial correlation × k²).
+        Area of the reported 1σ ellipse over the solver's [-] (the geometric
+        mean of the two variance factors; b·k² with an explicit factor k).
     residual_lag1 : float
         Lag-1 correlation of the time-ordered residuals (NaN with < 4 residuals).
     model_mismatch : bool
         The residuals say the model does not fit (see ``reasons``).
     reasons : tuple of str
         Why ``model_mismatch`` is set.
+    ellipse_2sigma : Ellipse or None
+        The reported 2σ ellipse [km]: its semi-axes are the region's (not a
+        1-σ ellipse); None without a calibration.
+    coverage : tuple of float
+        The probability each of (ellipse, ellipse_2sigma) is meant to contain.
+    floor_km : float
+        Model-mismatch floor included [km].
+    calibration_method : str or None
+        Whose constants were applied (None: an explicit factor or none).
     """
 
     cov_deg2: np.ndarray
@@ -78,6 +173,10 @@ class CalibratedEllipse:
     residual_lag1: float
     model_mismatch: bool
     reasons: tuple[str, ...]
+    ellipse_2sigma: Ellipse | None = None
+    coverage: tuple[float, float] = COVERAGE_LEVELS
+    floor_km: float = 0.0
+    calibration_method: str | None = None
 
 
 def residual_lag1(residuals_deg) -> float:
@@ -99,31 +198,172 @@ def residual_lag1(residuals_deg) -> float:
     return float(np.sum(r[1:] * r[:-1]) / den)
 
 
-def calibrate_geolocation(geo: Geolocation, factor: float | None = CALIBRATION_FACTOR) -> CalibratedEllipse:
-    """The calibrated covariance and mismatch flag of a solver result.
+def _serial(geo: Geolocation, rho: float) -> float:
+    n = max(int(geo.n_samples), 1)
+    b = (1.0 + rho) / (1.0 - rho) if math.isfinite(rho) and 0.0 < rho < 1.0 else 1.0
+    return float(min(b, max(1.0, n / MIN_EFFECTIVE_SAMPLES)))
+
+
+def _jacobians(lat_deg) -> np.ndarray:
+    """diag(km/° north, km/° east) at each latitude [km/°], shape [..., 2, 2] (WGS84 radii of curvature)."""
+    from physics.geodesy import km_per_degree
+
+    lat = np.clip(np.asarray(lat_deg, float), -90.0, 90.0)
+    north, east = (np.asarray(v, float) for v in km_per_degree(lat))
+    out = np.zeros(lat.shape + (2, 2))
+    out[..., 0, 0], out[..., 1, 1] = north, np.maximum(east, 1e-9)
+    return out
+
+
+def _jacobian(lat_deg: float) -> np.ndarray:
+    return _jacobians(float(lat_deg))
+
+
+def local_north_east_km(lat0_deg: float, lon0_deg: float, lat_deg: float, lon_deg: float) -> list[float]:
+    """(north, east) offset of (lat, lon) from (lat0, lon0) [km], linearised at (lat0, lon0)."""
+    j = np.diag(_jacobian(lat0_deg))
+    d = np.array([lat_deg - lat0_deg, (lon_deg - lon0_deg + 180.0) % 360.0 - 180.0])
+    return [float(v) for v in j * d]
+
+
+def _solver_km2(geos: Sequence[Geolocation], serial: bool = True) -> np.ndarray:
+    """b·J Σ Jᵀ of each result [km²], shape [n, 2, 2] (NaN where the solver's covariance is)."""
+    j = _jacobians([g.lat_deg for g in geos]).reshape(-1, 2, 2)
+    cov = np.stack([np.asarray(g.cov_deg2, float) for g in geos])
+    b = np.array([_serial(g, residual_lag1(g.residuals_deg)) if serial else 1.0 for g in geos])
+    return b[:, None, None] * (j @ cov @ np.swapaxes(j, -1, -2))
+
+
+def ground_covariance_km2(geo: Geolocation, floor_km: float = 0.0, *, scale: float = 1.0,
+                          serial: bool = True) -> np.ndarray:
+    """k²·b·J Σ Jᵀ + s²·I: the solver covariance in local (north, east) km², calibrated [km²]."""
+    return float(scale) ** 2 * _solver_km2([geo], serial)[0] + float(floor_km) ** 2 * np.eye(2)
+
+
+def _radii_and_logdet(base_km2: np.ndarray, errs: np.ndarray, scale, floor_km) -> tuple[np.ndarray, np.ndarray]:
+    """Mahalanobis radii [-] and log det [log km⁴] of k²·B + s²·I (closed-form 2×2), broadcast over k, s."""
+    k2, s2 = np.asarray(scale, float)[..., None] ** 2, np.asarray(floor_km, float)[..., None] ** 2
+    a = k2 * base_km2[:, 0, 0] + s2
+    d = k2 * base_km2[:, 1, 1] + s2
+    c = k2 * base_km2[:, 0, 1]
+    det = a * d - c * c
+    n, e = errs[:, 0], errs[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = (d * n * n - 2 * c * n * e + a * e * e) / det
+        ok = np.isfinite(q) & (det > 0) & (q >= 0)
+        radius = np.where(ok, np.sqrt(np.where(ok, q, 0.0)), np.inf)
+        return radius, np.where(ok, np.log(np.where(ok, det, 1.0)), np.nan)
+
+
+def conformal_quantile(scores, level: float) -> float:
+    """Split-conformal radius: the ⌈(n + 1)·level⌉-th smallest score (inf when that exceeds n) [3]_."""
+    s = np.sort(np.asarray(scores, float))
+    k = math.ceil((s.size + 1) * float(level))
+    return float(s[k - 1]) if 1 <= k <= s.size else float("inf")
+
+
+def choose_calibration(geos: Sequence[Geolocation], errs_ne_km, *, method: str, chosen_on=(),
+                       floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS) -> EllipseCalibration:
+    """The floor and per-level radii that development sequences call for.
 
     Parameters
     ----------
-    geo : Geolocation
-        What :func:`inversion.geolocate` returned.
-    factor : float or None
-        Global axis factor k (default :data:`CALIBRATION_FACTOR`); None
-        returns the solver's covariance unchanged (the flag is still computed).
+    geos : sequence of Geolocation
+        Solver results of the development sequences.
+    errs_ne_km : array_like [n, 2]
+        Truth − estimate of each, (north, east) at the estimate [km]
+        (:func:`local_north_east_km`).
+    method, chosen_on
+        Recorded in the result.
+    floors_km : sequence of float
+        The grid of floors s [km] searched (k = 1: the radii carry the scale).
+    levels : (float, float)
+        Coverages of the ellipses labelled 1σ and 2σ.
     """
-    rho = residual_lag1(geo.residuals_deg)
-    n = max(int(geo.n_samples), 1)
-    if factor is None:
-        inflation = 1.0
-    else:
-        serial = (1.0 + rho) / (1.0 - rho) if math.isfinite(rho) and 0.0 < rho < 1.0 else 1.0
-        serial = min(serial, max(1.0, n / MIN_EFFECTIVE_SAMPLES))
-        inflation = float(serial * factor**2)
-    cov = np.asarray(geo.cov_deg2, float) * inflation
-    ellipse = _ellipses(geo.lat_deg, cov)[0] if inflation != 1.0 else geo.ellipse
+    errs = np.asarray(errs_ne_km, float).reshape(len(geos), 2)
+    base = _solver_km2(geos)
+    floors = np.asarray(floors_km, float)
+    d, logdet = _radii_and_logdet(base, errs, np.ones_like(floors), floors)      # [floors, n]
+    r2 = np.array([conformal_quantile(row, levels[1]) for row in d])
+    # Mean log area of the 2σ ellipses, log(π r₂² √det C): the geometric-mean size of the valid sets.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        size = np.nanmean(2.0 * np.log(r2)[:, None] + 0.5 * logdet, axis=1)
+    size = np.where(np.isfinite(size), size, np.inf)
+    if not np.isfinite(size).any():
+        raise ValueError(f"{len(geos)} development sequences are too few (or too few finite) for conformal radii "
+                         f"at {max(levels):.3f}")
+    j = int(np.argmin(size))
+    r1, r2j = conformal_quantile(d[j], levels[0]), float(r2[j])
+    return EllipseCalibration(method, floor_km=float(floors[j]), radius_1sigma=float(r1), radius_2sigma=r2j,
+                              scale=1.0, n_dev=len(geos), chosen_on=tuple(chosen_on))
+
+
+def _calibration(method: str | None) -> tuple[str, EllipseCalibration]:
+    name = method if method in CALIBRATIONS else DEFAULT_CALIBRATION_METHOD
+    return name, CALIBRATIONS[name]
+
+
+def coverage_radii(geo: Geolocation, err_ne_km, *, method: str | None = None, raw: bool = False,
+                   calibration: EllipseCalibration | None = None) -> tuple[float, float, float]:
+    """Where the truth lies relative to the reported ellipses: (d, d / r₁, d / r₂).
+
+    ``d`` is the truth's Mahalanobis radius under k²·b·JΣJᵀ + s²I; a ratio ≤ 1
+    means inside the 1σ (2σ) ellipse. ``raw`` scores the solver's own
+    ellipse (no serial factor, no floor, radii 1 and 2).
+    """
+    errs = np.asarray(err_ne_km, float)[None]
+    if raw:
+        d = float(_radii_and_logdet(_solver_km2([geo], serial=False), errs, 1.0, 0.0)[0][0])
+        return d, d, d / 2.0
+    cal = calibration if calibration is not None else _calibration(method)[1]
+    d = float(_radii_and_logdet(_solver_km2([geo]), errs, cal.scale, cal.floor_km)[0][0])
+    return d, d / cal.radius_1sigma, d / cal.radius_2sigma
+
+
+def _mismatch(geo: Geolocation, rho: float) -> tuple[str, ...]:
     reasons = []
     if math.isfinite(geo.chi2_reduced) and geo.chi2_reduced > MISMATCH_CHI2:
         reasons.append(f"residual scatter {math.sqrt(geo.chi2_reduced):.1f}x the frame sigmas")
     if math.isfinite(rho) and rho > MISMATCH_LAG1:
         reasons.append(f"systematic residuals (lag-1 correlation {rho:.2f})")
-    return CalibratedEllipse(cov_deg2=cov, ellipse=ellipse, inflation=inflation, residual_lag1=rho,
-                             model_mismatch=bool(reasons), reasons=tuple(reasons))
+    return tuple(reasons)
+
+
+def calibrate_geolocation(geo: Geolocation, factor: float | None = _UNSET, *, method: str | None = None,
+                          calibration: EllipseCalibration | None = None) -> CalibratedEllipse:
+    """The calibrated ellipses and mismatch flag of a solver result.
+
+    Parameters
+    ----------
+    geo : Geolocation
+        What :func:`inversion.geolocate` returned.
+    factor : float or None, optional
+        Omitted: the calibration of ``method`` (floor and conformal radii).
+        A number k: the former single-factor model, variance × b·k², no
+        floor. None: the solver's covariance unchanged. The flag is always
+        computed.
+    method : str, optional
+        The estimator that produced ``geo`` (default
+        :data:`DEFAULT_CALIBRATION_METHOD`; a method without constants of its
+        own gets the default's).
+    calibration : EllipseCalibration, optional
+        Explicit constants (overrides ``method``).
+    """
+    rho = residual_lag1(geo.residuals_deg)
+    reasons = _mismatch(geo, rho)
+    if factor is not _UNSET:
+        inflation = 1.0 if factor is None else _serial(geo, rho) * float(factor) ** 2
+        cov = np.asarray(geo.cov_deg2, float) * inflation
+        ellipse = _ellipses(geo.lat_deg, cov)[0] if inflation != 1.0 else geo.ellipse
+        return CalibratedEllipse(cov_deg2=cov, ellipse=ellipse, inflation=float(inflation), residual_lag1=rho,
+                                 model_mismatch=bool(reasons), reasons=reasons)
+    name, cal = (calibration.method, calibration) if calibration is not None else _calibration(method)
+    jinv = np.linalg.inv(_jacobian(geo.lat_deg))
+    c_km = ground_covariance_km2(geo, cal.floor_km, scale=cal.scale)
+    cov1, cov2 = (r**2 * (jinv @ c_km @ jinv.T) for r in (cal.radius_1sigma, cal.radius_2sigma))
+    e1, e2 = _ellipses(geo.lat_deg, cov1, cov2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inflation = float(np.sqrt(np.linalg.det(cov1) / np.linalg.det(np.asarray(geo.cov_deg2, float))))
+    return CalibratedEllipse(cov_deg2=cov1, ellipse=e1, inflation=inflation,
+                             residual_lag1=rho, model_mismatch=bool(reasons), reasons=reasons, ellipse_2sigma=e2,
+                             floor_km=cal.floor_km, calibration_method=name)

@@ -73,6 +73,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from inversion._robust import DEFAULT_SCALE, check_loss
+from inversion.compiled import cached_call
 from inversion.geolocation_result import Ellipse, Geolocation, Mode, _inv2, _result
 from inversion.solver_input import DEFAULT_GRID_FLOOR_DEG, DEFAULT_GRID_STEP_DEG, _box, _check_region, _grid, _prepare
 from inversion.solver_model import _predict, _split, bias_shape_cot
@@ -190,7 +191,9 @@ def geolocate_batch(utc, elevation_deg, sigma_deg=1.0, *, masks=None, region=Non
     out = []
     for i, (t_ns, e, s, u, n, span_h, sub) in enumerate(prepared):
         terms = ephemeris.sun_time_terms(t_ns)
-        o = jax.tree.map(np.asarray, kernel(terms, e, s, u, sub, glat, glon, box, scale, float(grid_floor_deg)))
+        o = jax.tree.map(np.asarray, cached_call("solve_one", sorted(kernel.keywords.items()), kernel,
+                                                 terms, e, s, u, sub, glat, glon, box, scale,
+                                                 float(grid_floor_deg)))
         out.append(_result(o, prepared[i], np.size(elevation_deg[i]), covariance_scaling, loss, region))
     return out
 

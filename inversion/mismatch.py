@@ -58,7 +58,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import math
-from numbers import Integral
+from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
@@ -201,16 +201,28 @@ class MismatchCorrection:
                              "omit --water for the pooled curve)")
         return self.per_water[water]
 
+    def waters_without_contrast(self) -> list[str]:
+        """The per-water curves whose training water has no stored median DoLP contrast.
+
+        :meth:`nearest_water` can choose only among waters with a contrast; a
+        correction with none of its curves usable that way (or no per-water
+        curves at all) cannot pick a curve from the frames.
+        """
+        table = self.provenance.get("median_contrast") or {}
+        return sorted(w for w in self.per_water if not _finite(table.get(w)))
+
     def nearest_water(self, contrast) -> str | None:
         """The training water whose median DoLP contrast is closest to ``contrast`` (None if unknown).
 
         The contrast (observed / single-scattering DoLP, :mod:`inversion.frame_fit`)
         is measured from the frames themselves, so this picks a curve without
         being told the water — the estimator's view of "which training water
-        does this look like".
+        does this look like". None when no curve has a stored contrast or no
+        frame a finite one; callers must then refuse rather than fall back
+        (:meth:`waters_without_contrast` says which curves lack one).
         """
         table = self.provenance.get("median_contrast") or {}
-        table = {w: c for w, c in table.items() if w in self.per_water and c is not None}
+        table = {w: float(c) for w, c in table.items() if w in self.per_water and _finite(c)}
         vals = np.asarray(contrast, dtype=float)
         vals = vals[np.isfinite(vals)]
         c = float(np.median(vals)) if vals.size else float("nan")
@@ -246,6 +258,10 @@ class MismatchCorrection:
             raise ValueError(f"not a mismatch correction (format {d.get('format')!r}, expected {FORMAT!r})")
         return cls(Curve.from_dict(d["pooled"]), {k: Curve.from_dict(v) for k, v in d.get("per_water", {}).items()},
                    dict(d.get("provenance", {})))
+
+
+def _finite(x) -> bool:
+    return isinstance(x, Real) and math.isfinite(float(x))
 
 
 def _fit_curve(e_true, e_fit, weights, degree: int) -> Curve:

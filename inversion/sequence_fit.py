@@ -60,13 +60,14 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from inversion.frame_fit import (DEFAULT_AOP_SCALE_DEG, DEFAULT_FIT_SIZE, MIN_MEDIAN_DOLP,
-                                 MIN_PIXEL_FRACTION, FrameFit, SunModel, _elevation_of, _observed,
-                                 _pixel_residuals, _unit_aop, central_difference_jvp, frame_fit_result,
-                                 prepare_frames, run_kernel)
 from inversion._robust import check_loss
+from inversion.compiled import cached_call
+from inversion.frame_fit import MIN_MEDIAN_DOLP, MIN_PIXEL_FRACTION, FrameFit, frame_fit_result
+from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_of, _observed, _pixel_residuals,
+                                    _unit_aop, central_difference_jvp, jitted_least_squares, run_kernel,
+                                    with_tangent_map)
+from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes
@@ -191,14 +192,7 @@ def _joint_residuals(camera, model, loss):
         r = jax.vmap(frame_res, in_axes=(0, None, 0, 0, 0, None))(y, t, u_obs, w, scale, sky)
         return jnp.concatenate([r.reshape(-1), (t - t0) / PRIOR_LOGIT_SIGMA])
 
-    @jax.custom_jvp
-    def residuals(z, args):
-        return primal(z, args)
-
-    @residuals.defjvp
-    def _jvp(primals, tangents):
-        z, args = primals
-        dz = tangents[0]
+    def tangent(z, args, dz):
         u_obs, w, scale, sky, t0 = args
         n = u_obs.shape[0]
         t, y = split(z, n)
@@ -214,25 +208,15 @@ def _joint_residuals(camera, model, loss):
         jac = jax.vmap(frame_jac)(y, u_obs, w, scale)                  # [N, 6, 2P]
         d = jnp.concatenate([dy, jnp.broadcast_to(dt, (n, 4))], axis=1)  # [N, 6]
         out = jnp.einsum("nk,nkp->np", d, jac).reshape(-1)
-        return primal(z, args), jnp.concatenate([out, dt / PRIOR_LOGIT_SIGMA])
+        return jnp.concatenate([out, dt / PRIOR_LOGIT_SIGMA])
 
-    return residuals
+    return with_tangent_map(primal, tangent)
 
 
 @functools.lru_cache(maxsize=8)
 def _joint_solver(camera, model, loss, max_steps):
     """The jitted joint LM over (θ, frame subset's y) for one camera, model and loss (compiled once)."""
-    res = _joint_residuals(camera, model, loss)
-
-    @jax.jit
-    def solve(z, args):
-        tol = 1e-6
-        sol = optx.least_squares(res, optx.LevenbergMarquardt(rtol=tol, atol=tol), z, args=args,
-                                 max_steps=max_steps, throw=False)
-        r = res(sol.value, args)
-        return sol.value, 0.5 * jnp.sum(r * r), sol.result == optx.RESULTS.successful
-
-    return solve
+    return jitted_least_squares(_joint_residuals(camera, model, loss), max_steps)
 
 
 def _fixed_frame_residuals(camera, model, loss):
@@ -253,17 +237,7 @@ def _fixed_frame_residuals(camera, model, loss):
 @functools.lru_cache(maxsize=8)
 def _alternate_solver(camera, model, loss, max_steps):
     """The jitted θ-only LM (frames held at their current estimates), compiled once."""
-    res = _fixed_frame_residuals(camera, model, loss)
-
-    @jax.jit
-    def solve(t, args):
-        tol = 1e-6
-        sol = optx.least_squares(res, optx.LevenbergMarquardt(rtol=tol, atol=tol), t, args=args,
-                                 max_steps=max_steps, throw=False)
-        r = res(sol.value, args)
-        return sol.value, 0.5 * jnp.sum(r * r), sol.result == optx.RESULTS.successful
-
-    return solve
+    return jitted_least_squares(_fixed_frame_residuals(camera, model, loss), max_steps)
 
 
 def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=False, max_steps=40):
@@ -276,11 +250,14 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
     t0 = jnp.asarray(t0, u_obs.dtype)
     if joint:
         z = jnp.concatenate([jnp.asarray(t, u_obs.dtype), y.reshape(-1)])
-        value, cost, ok = _joint_solver(cam_b, model, loss, int(max_steps))(z, (u_obs, w, scale, sky, t0))
+        value, cost, ok = cached_call("joint_nuisances", (cam_b, model, loss, int(max_steps)),
+                                      _joint_solver(cam_b, model, loss, int(max_steps)), z,
+                                      (u_obs, w, scale, sky, t0))
         value = value[:4]
     else:
-        value, cost, ok = _alternate_solver(cam_b, model, loss, int(max_steps))(
-            jnp.asarray(t, u_obs.dtype), (y, u_obs, w, scale, sky, t0))
+        value, cost, ok = cached_call("nuisances", (cam_b, model, loss, int(max_steps)),
+                                      _alternate_solver(cam_b, model, loss, int(max_steps)),
+                                      jnp.asarray(t, u_obs.dtype), (y, u_obs, w, scale, sky, t0))
     return np.asarray(value), float(cost), bool(ok)
 
 

@@ -71,7 +71,7 @@ def synth_streams(data: dict[str, Any], seq_len: int, seed: int, image_size: int
     train_sites = [s for s in sites if s not in exclude and s not in val_sites]
     if not train_sites:
         raise InputError("--exclude-site", "no site left for training", "exclude fewer sites")
-    extra = {k: v for k, v in (data.get("synth") or {}).items()}
+    extra = {"min_present": min(SynthConfig.min_present, int(seq_len)), **(data.get("synth") or {})}
     size = libs[0].height
     factor = size // image_size if image_size and size % image_size == 0 and size > image_size else 1
     if factor > 1:

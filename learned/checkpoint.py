@@ -137,6 +137,31 @@ def load_checkpoint(path, *, expect_config: PolarTransformerConfig | None = None
     return model, meta
 
 
+def excluded_sites(meta: dict[str, Any]) -> set[str]:
+    """The sites no stage of a checkpoint's training saw: the intersection of its synth stages' ``exclude_sites``.
+
+    Every ``data`` description in the JSON (the training config's, the
+    provenance's and, down the fine-tuning chain, each ``init_provenance``'s)
+    is a stage; a stage on the analytic stand-in sees no site, a stage on
+    libraries sees every site it does not exclude. A site counts as
+    excluded only when every library stage excluded it.
+    """
+    stages: list[set[str]] = []
+
+    def walk(x):
+        if isinstance(x, dict):
+            d = x.get("data")
+            if isinstance(d, dict) and d.get("source") == "synth":
+                stages.append({str(s) for s in d.get("exclude_sites") or ()})
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+    walk({k: v for k, v in meta.items() if k in ("train", "provenance")})
+    return set.intersection(*stages) if stages else set()
+
+
 def load_optimizer_state(path, optimizer: torch.optim.Optimizer, meta: dict[str, Any]) -> None:
     """Restore the optimizer saved beside a resume checkpoint."""
     _, _, o = _paths(path)
@@ -156,4 +181,4 @@ def load_optimizer_state(path, optimizer: torch.optim.Optimizer, meta: dict[str,
     optimizer.load_state_dict({"state": state, "param_groups": info["param_groups"]})
 
 
-__all__ = ["CheckpointError", "save_checkpoint", "load_checkpoint", "load_optimizer_state", "read_meta", "FORMAT"]
+__all__ = ["CheckpointError", "excluded_sites", "save_checkpoint", "load_checkpoint", "load_optimizer_state", "read_meta", "FORMAT"]

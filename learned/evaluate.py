@@ -10,28 +10,37 @@ after the estimate.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Iterator, Sequence
 
 import numpy as np
+
+
+def site_sequences(libraries, seq_len: int, n: int, seed: int, *, include: Sequence[str] | None = None,
+                   exclude: Sequence[str] = (), synth_options: dict[str, Any] | None = None) -> Iterator[dict]:
+    """``n`` synthesized sequences whose frames come only from ``include`` (default: every site not in ``exclude``)."""
+    from formats.library import Library
+    from synth import SequenceStream, SynthConfig
+
+    libs = [Library(p) for p in libraries]
+    all_sites = sorted({s for lib in libs for s in lib.sites})
+    keep = [s for s in (include if include is not None else all_sites) if s not in set(exclude)]
+    others = tuple(s for s in all_sites if s not in keep)
+    opts = {"min_present": min(SynthConfig.min_present, int(seq_len)), **(synth_options or {})}
+    stream = SequenceStream(libs, SynthConfig(n_samples=seq_len, exclude_sites=others, **opts), seed=seed)
+    it = stream.iter_stream()
+    for _ in range(int(n)):
+        yield next(it)
 
 
 def evaluate_sites(model, libraries, sites, n: int = 8, seed: int = 12345, solve: bool = True,
                    synth_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Per-sequence and summary errors of ``model`` on ``n`` sequences spliced from ``sites`` only."""
-    from formats.library import Library
     from learned.infer import predict_arrays, solve_curve
     from physics.geodesy import geodesic_distance_km
-    from synth import SequenceStream, SynthConfig
 
-    libs = [Library(p) for p in libraries]
-    all_sites = sorted({s for lib in libs for s in lib.sites})
-    others = tuple(s for s in all_sites if s not in sites)
-    stream = SequenceStream(libs, SynthConfig(n_samples=model.cfg.seq_len, exclude_sites=others,
-                                              **(synth_options or {})), seed=seed)
-    it = stream.iter_stream()
     rows = []
-    for _ in range(int(n)):
-        seq = next(it)
+    for seq in site_sequences(libraries, model.cfg.seq_len, n, seed, include=list(sites),
+                              synth_options=synth_options):
         m = np.asarray(seq["mask"], bool)
         p = predict_arrays(model, seq["frames"][m], seq["utc_s"][m])
         err = p["elevation_deg"] - seq["elevation_deg"][m]
@@ -75,7 +84,7 @@ def main(argv=None) -> None:
     print(json.dumps({k: v for k, v in res.items() if k != "sequences"}, indent=1))
 
 
-__all__ = ["evaluate_sites", "main"]
+__all__ = ["evaluate_sites", "site_sequences", "main"]
 
 if __name__ == "__main__":
     main()

@@ -4,7 +4,9 @@ Three outputs per sequence:
 
 - the learned head: latitude, longitude from the point transformer's unit vector
   (:func:`physics.geodesy.latlon_from_unit_vector`);
-- the learned curve: one elevation and σ per used frame [°];
+- the learned curve: one elevation and σ per used frame [°] (σ calibrated by
+  the map stored in the checkpoint's JSON, :mod:`learned.calibration`, when
+  it has one);
 - the learned curve → the shared solver (:func:`inversion.geolocate.geolocate`,
   the per-sample σ as weights): position, ellipse, modes.
 
@@ -28,7 +30,7 @@ import numpy as np
 import torch
 
 from formats import InputError
-from learned.checkpoint import load_checkpoint
+from learned.checkpoint import CheckpointError, load_checkpoint
 from learned.data import encode_time
 from learned.model import PolarTransformer
 
@@ -76,9 +78,20 @@ class LearnedEstimate:
 
 
 def load_model(checkpoint=None) -> tuple[PolarTransformer, str]:
-    """The model of ``checkpoint`` (default: the shipped one), in eval mode."""
+    """The model of ``checkpoint`` (default: the shipped one), in eval mode.
+
+    The σ calibration stored in its JSON (:mod:`learned.calibration`), if
+    any, is attached as ``model.sigma_calibration`` and applied by
+    :func:`predict_arrays`; a checkpoint without one gives the raw σ.
+    """
+    from learned.calibration import SigmaCalibration
+
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-    model, _ = load_checkpoint(path)
+    model, meta = load_checkpoint(path)
+    try:
+        model.sigma_calibration = SigmaCalibration.from_meta(meta)
+    except ValueError as exc:
+        raise CheckpointError(path.with_suffix(".json"), str(exc), "re-run python -m learned.calibration") from None
     return model.eval(), str(path)
 
 
@@ -106,8 +119,12 @@ def aop3_frames(stokes: np.ndarray, masks: np.ndarray | None, fov_deg: float) ->
 
 @torch.no_grad()
 def predict_arrays(model: PolarTransformer, frames: np.ndarray, utc_s: np.ndarray,
-                   mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """The model on one sequence of aop3 frames [N ≤ seq_len, 3, H, W] and unix times [N] (numpy in, numpy out)."""
+                   mask: np.ndarray | None = None, *, calibrated: bool = True) -> dict[str, np.ndarray]:
+    """The model on one sequence of aop3 frames [N ≤ seq_len, 3, H, W] and unix times [N] (numpy in, numpy out).
+
+    ``sigma_deg`` is calibrated by ``model.sigma_calibration`` when the
+    model carries one (:func:`load_model`) and ``calibrated``; raw otherwise.
+    """
     from physics.geodesy import latlon_from_unit_vector
 
     n = len(utc_s)
@@ -124,8 +141,12 @@ def predict_arrays(model: PolarTransformer, frames: np.ndarray, utc_s: np.ndarra
                 torch.from_numpy(mm)[None])
     vec = out["vector"][0].double().numpy()
     lat, lon = latlon_from_unit_vector(vec)
-    return {"elevation_deg": out["elevation_deg"][0, :n].double().numpy(),
-            "sigma_deg": out["sigma_deg"][0, :n].double().numpy(), "lat": float(lat), "lon": float(lon)}
+    sigma = out["sigma_deg"][0, :n].double().numpy()
+    cal = getattr(model, "sigma_calibration", None)
+    if calibrated and cal is not None:
+        sigma = cal.apply(sigma)
+    return {"elevation_deg": out["elevation_deg"][0, :n].double().numpy(), "sigma_deg": sigma,
+            "lat": float(lat), "lon": float(lon)}
 
 
 def predict_sequence(folder, checkpoint=None, *, model: PolarTransformer | None = None, solve: bool = True,

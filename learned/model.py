@@ -39,7 +39,8 @@ and flattens the curve; cf. β-NLL).
 
 Ablation switches (paper Fig. 8): ``use_day_of_year``, ``point_attention``,
 ``point_head="mlp"``, ``use_encoder``, ``seq_len`` = 128; trajectory
-dropout is a training option (:mod:`learned.data`).
+dropout is a training option (:mod:`learned.data`); :mod:`learned.ablation`
+trains and scores one model per switch.
 
 References
 ----------

@@ -195,6 +195,24 @@ def _log_row(path: Path, row: dict) -> None:
         w.writerow({k: row.get(k, "") for k in w.fieldnames})
 
 
+def _truncate_log(path: Path, step: int) -> None:
+    """Drop the log rows after ``step`` (a killed run logged steps its resumed run repeats)."""
+    if not path.is_file():
+        return
+    from formats import write_text
+
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if len(rows) > 1:
+        keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
+        if len(keep) < len(rows):
+            import io
+
+            buf = io.StringIO()
+            csv.writer(buf).writerows(keep)
+            write_text(path, buf.getvalue())
+
+
 def _progress(enabled: bool):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -230,15 +248,22 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
         load_optimizer_state(last, opt, meta)
     net = DDP(model) if world > 1 else model
 
-    train_stream, val_stream = make_streams(cfg.data, model_cfg.seq_len, cfg.seed + 7919 * start,
-                                             model_cfg.image_size)
-    ds = SequenceDataset(train_stream, model_cfg.seq_len, cfg.trajectory_dropout, seed=cfg.seed + 7919 * start)
-    loader = torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, collate_fn=collate,
-                                         num_workers=cfg.num_workers,
-                                         persistent_workers=cfg.num_workers > 0,
-                                         # spawn, not fork: the parent has JAX (ephemeris) threads running
-                                         multiprocessing_context="spawn" if cfg.num_workers > 0 else None)
+    # Validation: the same set whatever the start. Training: the stream of each checkpoint segment
+    # [k, k + ckpt_every) depends only on (seed, k), so a run resumed at a checkpoint draws exactly
+    # what the uninterrupted run drew there (model and optimizer state are restored bit-exactly).
+    _, val_stream = make_streams(cfg.data, model_cfg.seq_len, cfg.seed, model_cfg.image_size)
+
+    def segment(k: int):
+        train_stream, _ = make_streams(cfg.data, model_cfg.seq_len, cfg.seed + 7919 * k, model_cfg.image_size)
+        ds = SequenceDataset(train_stream, model_cfg.seq_len, cfg.trajectory_dropout, seed=cfg.seed + 7919 * k)
+        return iter(torch.utils.data.DataLoader(
+            ds, batch_size=cfg.batch_size, collate_fn=collate, num_workers=cfg.num_workers,
+            # spawn, not fork: the parent has JAX (ephemeris) threads running
+            multiprocessing_context="spawn" if cfg.num_workers > 0 else None))
+
     val = validation_set(val_stream, model_cfg.seq_len, cfg.val_sequences) if rank == 0 and cfg.val_sequences else []
+    if rank == 0 and start > 0:
+        _truncate_log(out / "log.csv", start)
 
     def checkpoint(step: int, wall: float):
         if rank == 0:
@@ -250,7 +275,7 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
     step = start
     with _progress(progress and rank == 0) as bar:
         task = bar.add_task("train", total=cfg.steps, completed=start, info="")
-        it = iter(loader)
+        it = segment(step)
         while step < cfg.steps:
             lr = lr_at(step, cfg)
             for g in opt.param_groups:
@@ -285,6 +310,8 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
             bar.update(task, completed=step)
             if step % cfg.ckpt_every == 0 or step == cfg.steps:
                 checkpoint(step, wall)
+                if step < cfg.steps:
+                    it = segment(step)
     wall = wall0 + time.time() - t_start
     summary = {"steps": step, "wall_s": wall, "world_size": world, "n_parameters": model.num_parameters(),
                "weights_digest": weights_digest(model), "resumed_from": start, **metrics}

@@ -22,9 +22,9 @@ from physics.noise import add_shot_noise, aop_shot_noise_sigma_deg
 from physics.refracted_sun import refracted_sun, surface_normal
 from physics.sampling import (arvo_map, icosahedron, sample_days, sample_globe, sample_latlon_box,
                               sample_spherical_triangles, spherical_triangle_area)
-from physics.scattering import (MAX_DEPOLARIZATION, WATER_DEPOLARIZATION, fournier_forand,
-                                fournier_forand_backscatter_fraction, henyey_greenstein,
-                                particle_mueller, rayleigh_mueller, water_scattering_mueller)
+from physics.phase_functions import fournier_forand, fournier_forand_backscatter_fraction, henyey_greenstein
+from physics.scattering import (MAX_DEPOLARIZATION, WATER_DEPOLARIZATION, particle_mueller, rayleigh_mueller,
+                                water_scattering_mueller)
 from physics.single_scattering import (image_circle_mask, incident_stokes, path_weight,
                                        refracted_sun_direction, single_scattering_aop_dolp,
                                        single_scattering_stokes, single_scattering_stokes_at)

@@ -41,14 +41,8 @@ def configure_astropy_offline() -> None:
 def sun_position_astropy(utc, lat_deg, lon_deg, height_m=0.0) -> tuple[np.ndarray, np.ndarray]:
     """Apparent topocentric solar elevation and azimuth from Astropy (reference path).
 
-    Parameters
-    ----------
-    utc : str, datetime64 or array of these
-        UTC times (ISO strings must carry a zone).
-    lat_deg, lon_deg : array_like
-        Geodetic (WGS84) latitude and longitude [°].
-    height_m : array_like
-        Height above the WGS84 ellipsoid [m].
+    Takes the arguments of :func:`physics.ephemeris.sun_position` (UTC times
+    with a zone; WGS84 latitude, longitude [°] and height [m]), broadcast.
 
     Returns
     -------

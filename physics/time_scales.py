@@ -99,15 +99,8 @@ def ut1_minus_utc_s(utc) -> np.ndarray:
     end of the predictions) the first or last value is used. This reproduces
     Astropy's ``IERS_Auto`` with :func:`configure_astropy_offline`.
 
-    Parameters
-    ----------
-    utc : datetime64 or array of datetime64 or str
-        UTC times.
-
-    Returns
-    -------
-    numpy.ndarray
-        UT1 − UTC [s].
+    Takes UTC times as :func:`tai_minus_utc_s` does and returns UT1 − UTC [s]
+    as a ``numpy.ndarray`` of their shape.
 
     References
     ----------

@@ -22,19 +22,18 @@ window edges for a polar day, and empty (noon to noon) for a polar night.
 
 Times are found by safeguarded Newton iteration on the fast ephemeris
 (:mod:`physics.ephemeris`, time terms interpolated on a 30-minute grid,
-error 5e-7°), to better than 0.1 s.
+error 5e-7°), to better than 0.1 s (the steps: :mod:`physics.sun_crossings`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 
+from physics.sun_crossings import (DAY_S, SOLAR_RATE, crossing, grid_for, parse_date, seconds, sun_at, to_dt64,
+                                   transit)
 from physics.validate import require_finite, require_range
-from physics.ephemeris import SunTermsGrid, SunTimeTerms, sun_elevation_azimuth
-from physics.utc import J2000_UTC
 
 __all__ = [
     "ARCS",
@@ -48,10 +47,6 @@ __all__ = [
 #: Which part of the daylight span a trajectory covers.
 ARCS = ("full", "morning", "afternoon", "random")
 
-_DAY_S = 86400.0
-_SOLAR_RATE = 2.0 * np.pi / _DAY_S  # hour-angle rate of the sun [rad/s] (360° per solar day)
-_GRID_STEP_S = 1800.0                 # time-term interpolation step (error 5e-7°)
-_CHUNK = 1 << 18                      # times per ephemeris call (bounds memory)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,117 +114,6 @@ class SunTrajectory:
         return self.daylight.kind
 
 
-# --------------------------------------------------------------------------
-# helpers: time as float seconds since J2000 (4.7e-7 s resolution in 2100)
-# --------------------------------------------------------------------------
-
-def _to_dt64(sec):
-    return J2000_UTC + np.round(np.asarray(sec) * 1e9).astype(np.int64) * np.timedelta64(1, "ns")
-
-
-def _parse_date(date):
-    """Calendar dates (``"2025-06-21"`` or datetime64) → seconds of 00:00 UTC since J2000."""
-    a = np.asarray(date)
-    if a.dtype.kind in "US":
-        bad = [s for s in a.ravel().tolist() if len(str(s).strip()) != 10]
-        if bad:
-            raise ValueError(f"date {bad[0]!r} is not a calendar date: use YYYY-MM-DD")
-        try:
-            d = a.astype("datetime64[D]")
-        except ValueError:
-            raise ValueError(f"unparsable date {a.ravel()[0]!r}: use YYYY-MM-DD") from None
-    elif np.issubdtype(a.dtype, np.datetime64):
-        d = a.astype("datetime64[D]")
-    else:
-        raise ValueError(f"date must be a YYYY-MM-DD string or numpy.datetime64 (got {a.dtype})")
-    if np.any(np.isnat(d)):
-        raise ValueError("date must not be NaT")
-    return (d.astype("datetime64[ns]") - J2000_UTC) / np.timedelta64(1, "s")
-
-
-def _grid_for(sec_lo, sec_hi) -> SunTermsGrid:
-    """A terms grid over [lo, hi] s since J2000: 1800 s steps, at most ~1e6 nodes."""
-    lo, hi = float(np.min(sec_lo)) - 7200.0, float(np.max(sec_hi)) + 7200.0
-    step = max(_GRID_STEP_S, (hi - lo) / 1e6)   # 150 years: 4.7e3 s, error ~1e-5°
-    return SunTermsGrid.covering(_to_dt64(lo), _to_dt64(hi), step_s=step)
-
-
-@jax.jit
-def _kernel(terms, lat, lon):
-    return sun_elevation_azimuth(terms, lat, lon)
-
-
-def _sun(grid: SunTermsGrid, sec, lat, lon):
-    """Elevation [°], azimuth [°], declination [rad] and local hour angle [rad] at times."""
-    sec, lat, lon = np.broadcast_arrays(sec, lat, lon)
-    shape = sec.shape
-    sec, lat, lon = (np.asarray(v, dtype=float).ravel() for v in (sec, lat, lon))
-    el, az = np.empty(sec.size), np.empty(sec.size)
-    dec, ha = np.empty(sec.size), np.empty(sec.size)
-    for i in range(0, sec.size, _CHUNK):
-        s = slice(i, i + _CHUNK)
-        terms = grid.terms_at_seconds(sec[s])
-        m = terms.x.size
-        # Pad to a power of two: one compilation per size class, not per call.
-        size = max(1024, 1 << (m - 1).bit_length())
-        def pad(a, m=m, size=size):
-            a = np.asarray(a, dtype=float)
-            return a if size == m else np.pad(a, (0, size - m), mode="edge")
-        e, a = _kernel(SunTimeTerms(*(pad(f) for f in terms)), pad(lat[s]), pad(lon[s]))
-        el[s], az[s] = np.asarray(e, dtype=float)[:m], np.asarray(a, dtype=float)[:m]
-        dec[s] = np.radians(terms.declination_deg)
-        ha[s] = np.radians(terms.greenwich_hour_angle_deg + lon[s])
-    return (el.reshape(shape), az.reshape(shape), dec.reshape(shape), ha.reshape(shape))
-
-
-def _wrap_pi(x):
-    return (x + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _transit(grid, sec, lat, lon, lower=False):
-    """Time [s] of the upper (or lower) transit nearest ``sec``: local hour angle 0 (or π)."""
-    for _ in range(3):   # converges to < 0.01 s: the hour angle is nearly linear in time
-        _, _, _, ha = _sun(grid, sec, lat, lon)
-        sec = sec - _wrap_pi(ha - (np.pi if lower else 0.0)) / _SOLAR_RATE
-    return sec
-
-
-def _crossing(grid, lo, hi, lat, lon, thr, guess, iters=40, tol_s=0.01):
-    """Time in (lo, hi) where elevation = thr, for 1-d rows with f(lo) < thr ≤ f(hi).
-
-    ``lo`` may be after ``hi`` (a sunset). Newton steps with the analytic rate
-    de/dt = −cos φ cos δ sin H·ω / cos e, falling back to bisection whenever
-    a step leaves the bracket; converged rows drop out of the iteration.
-    """
-    lo, hi, t, lat, lon = (np.array(v, dtype=float) for v in (lo, hi, guess, lat, lon))
-    out = t.copy()
-    active = np.arange(t.size)
-    for _ in range(iters):
-        if active.size == 0:
-            break
-        ta, la, oa = t[active], lat[active], lon[active]
-        el, _, dec, ha = _sun(grid, ta, la, oa)
-        f = el - thr
-        above = f >= 0.0
-        hi[active] = np.where(above, ta, hi[active])
-        lo[active] = np.where(above, lo[active], ta)
-        rate = np.degrees(-np.cos(np.radians(la)) * np.cos(dec) * np.sin(ha) * _SOLAR_RATE
-                          / np.maximum(np.cos(np.radians(el)), 1e-9))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = ta - f / rate
-        l, h = lo[active], hi[active]
-        inside = np.isfinite(step) & ((step - l) * (step - h) < 0.0)
-        t_new = np.where(inside, step, 0.5 * (l + h))
-        t[active] = t_new
-        out[active] = t_new
-        active = active[np.abs(t_new - ta) >= tol_s]
-    return out
-
-
-# --------------------------------------------------------------------------
-# public functions
-# --------------------------------------------------------------------------
-
 def daylight(lat_deg, lon_deg, date, threshold_deg: float = 0.0) -> Daylight:
     """Sunrise, sunset and solar noon for locations and calendar dates.
 
@@ -269,21 +153,21 @@ def _prepare(lat_deg, lon_deg, date, threshold_deg):
     require_range("latitude", lat_deg, -90.0, 90.0, unit="°")
     require_finite("longitude", lon_deg)
     require_range("threshold_deg", threshold_deg, -90.0, 90.0, unit="°")
-    day0 = _parse_date(date)
+    day0 = parse_date(date)
     lat, lon, day0 = np.broadcast_arrays(np.asarray(lat_deg, dtype=float),
                                          np.asarray(lon_deg, dtype=float), day0)
     if lat.size == 0:
         raise ValueError("no locations given")
-    grid = _grid_for(day0 - _DAY_S, day0 + 2.0 * _DAY_S)
+    grid = grid_for(day0 - DAY_S, day0 + 2.0 * DAY_S)
     return grid, lat.ravel(), lon.ravel(), day0.ravel(), float(threshold_deg), lat.shape
 
 
 def _daylight(grid, lat, lon, day0, thr) -> Daylight:
     lon_w = (lon + 180.0) % 360.0 - 180.0          # the local date needs lon in [−180, 180)
-    noon = _transit(grid, day0 + 43200.0 - lon_w / 360.0 * _DAY_S, lat, lon)
-    before = _transit(grid, noon - 43200.0, lat, lon, lower=True)
-    after = _transit(grid, noon + 43200.0, lat, lon, lower=True)
-    el, _, dec, _ = _sun(grid, np.stack([noon, before, after]), lat, lon)
+    noon = transit(grid, day0 + 43200.0 - lon_w / 360.0 * DAY_S, lat, lon)
+    before = transit(grid, noon - 43200.0, lat, lon, lower=True)
+    after = transit(grid, noon + 43200.0, lat, lon, lower=True)
+    el, _, dec, _ = sun_at(grid, np.stack([noon, before, after]), lat, lon)
     el_noon, el_before, el_after = el
     rises = (el_noon >= thr) & (el_before < thr)
     sets = (el_noon >= thr) & (el_after < thr)
@@ -292,12 +176,12 @@ def _daylight(grid, lat, lon, day0, thr) -> Daylight:
     phi, d = np.radians(lat), dec[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         cos_h0 = (np.sin(np.radians(thr)) - np.sin(phi) * np.sin(d)) / (np.cos(phi) * np.cos(d))
-    h0 = np.arccos(np.clip(np.nan_to_num(cos_h0, nan=0.0), -1.0, 1.0)) / _SOLAR_RATE
+    h0 = np.arccos(np.clip(np.nan_to_num(cos_h0, nan=0.0), -1.0, 1.0)) / SOLAR_RATE
     rise, sett = noon.copy(), noon.copy()
     r, s_ = np.nonzero(rises), np.nonzero(sets)
-    rise[r] = _crossing(grid, before[r], noon[r], lat[r], lon[r], thr,
+    rise[r] = crossing(grid, before[r], noon[r], lat[r], lon[r], thr,
                         np.clip(noon - h0, before + 1.0, noon - 1.0)[r])
-    sett[s_] = _crossing(grid, after[s_], noon[s_], lat[s_], lon[s_], thr,
+    sett[s_] = crossing(grid, after[s_], noon[s_], lat[s_], lon[s_], thr,
                          np.clip(noon + h0, noon + 1.0, after - 1.0)[s_])
 
     kind = np.where(el_noon < thr, "polar_night",
@@ -308,11 +192,11 @@ def _daylight(grid, lat, lon, day0, thr) -> Daylight:
     nat = np.datetime64("NaT", "ns")
     return Daylight(
         kind=kind,
-        sunrise=np.where(rises, _to_dt64(rise), nat),
-        sunset=np.where(sets, _to_dt64(sett), nat),
-        solar_noon=_to_dt64(noon),
-        start=_to_dt64(start),
-        end=_to_dt64(end),
+        sunrise=np.where(rises, to_dt64(rise), nat),
+        sunset=np.where(sets, to_dt64(sett), nat),
+        solar_noon=to_dt64(noon),
+        start=to_dt64(start),
+        end=to_dt64(end),
         noon_elevation_deg=el_noon,
         threshold_deg=thr,
     )
@@ -347,14 +231,12 @@ def elevation_curve(lat_deg: float, lon_deg: float, date, threshold_deg: float =
                          "use sun_trajectory for many")
     require_range("step_s", step_s, 1.0, 3600.0, unit=" s")
     day = daylight(lat_deg, lon_deg, date, threshold_deg)
-    grid = _grid_for((day.start - J2000_UTC) / np.timedelta64(1, "s"),
-                     (day.end - J2000_UTC) / np.timedelta64(1, "s"))
-    start = (day.start - J2000_UTC) / np.timedelta64(1, "s")
-    end = (day.end - J2000_UTC) / np.timedelta64(1, "s")
+    start, end = seconds(day.start), seconds(day.end)
+    grid = grid_for(start, end)
     k0, k1 = np.ceil(start / step_s), np.floor(end / step_s)
     sec = np.arange(k0, k1 + 1.0) * step_s if k1 >= k0 else np.zeros(0)
-    el, az, _, _ = _sun(grid, sec, float(lat_deg), float(lon_deg))
-    return str(day.kind), _to_dt64(sec), el, az
+    el, az, _, _ = sun_at(grid, sec, float(lat_deg), float(lon_deg))
+    return str(day.kind), to_dt64(sec), el, az
 
 
 def sun_trajectory(lat_deg, lon_deg, date, n_samples: int = 64, arc="full",
@@ -404,8 +286,7 @@ def sun_trajectory(lat_deg, lon_deg, date, n_samples: int = 64, arc="full",
     unknown = set(np.unique(arcs).tolist()) - set(ARCS)
     if unknown:
         raise ValueError(f"unknown arc {sorted(unknown)[0]!r}: use one of {', '.join(ARCS)}")
-    sec = lambda t: (t - J2000_UTC) / np.timedelta64(1, "s")  # noqa: E731
-    start, end, noon = sec(day.start), sec(day.end), sec(day.solar_noon)
+    start, end, noon = seconds(day.start), seconds(day.end), seconds(day.solar_noon)
     # Morning/afternoon end at noon (for a polar night: the empty span at noon).
     a = np.where(arcs == "afternoon", np.minimum(noon, end), start)
     b = np.where(arcs == "morning", np.maximum(noon, start), end)
@@ -420,8 +301,8 @@ def sun_trajectory(lat_deg, lon_deg, date, n_samples: int = 64, arc="full",
     n = int(n_samples)
     u = np.linspace(0.0, 1.0, n)
     t = a[:, None] + u * (b - a)[:, None]
-    el, az, _, _ = _sun(grid, t, lat[:, None], lon[:, None])
+    el, az, _, _ = sun_at(grid, t, lat[:, None], lon[:, None])
     full = shape + (n,)
     return SunTrajectory(daylight=_reshaped(day, shape), arc=arcs.reshape(shape),
-                         times=_to_dt64(t).reshape(full), elevation_deg=el.reshape(full),
+                         times=to_dt64(t).reshape(full), elevation_deg=el.reshape(full),
                          azimuth_deg=az.reshape(full))

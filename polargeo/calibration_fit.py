@@ -202,12 +202,37 @@ def fit_mitsuba_correction(out_path=None, waters: Sequence[str] | None = None, *
                       "water": [str(w) for w in pairs["water"]],
                       "contrast": [finite_or_none(v, 4) for v in pairs["contrast"]]}}
     corr = fit_mismatch_correction(pairs["true"][u], pairs["fitted"][u], pairs["water"][u], degree=degree,
-                                   exclude=excluded, provenance=prov)
+                                   exclude=excluded, contrast=pairs["contrast"][u], provenance=prov)
     if out_path is not None:
         Path(out_path).parent.mkdir(parents=True, exist_ok=True)
         save_correction(corr, out_path)
     return corr, pairs
 
 
+def refit_from_provenance(data: dict, degree: int = 4):
+    """Re-fit a correction from the training pairs stored in its own provenance (no render).
+
+    The pairs (true, fitted, water, DoLP contrast; fitted rounded to 1e-3°)
+    and the fold of each water are part of every file :func:`fit_mitsuba_correction`
+    writes, so the fit can be repeated — e.g. to store the per-water median
+    contrast that ``--water auto`` needs in a file made before it was kept.
+    Only pairs on the monotone branch (true elevation ≥ the stored fold) with
+    a finite fit enter, as in the original fit.
+    """
+    from inversion.mismatch import fit_mismatch_correction
+
+    prov = data["provenance"]
+    p = prov["pairs"]
+    fitted = np.array([np.nan if v is None else float(v) for v in p["fitted_deg"]])
+    contrast = np.array([np.nan if v is None else float(v) for v in p["contrast"]])
+    pairs = {"true": np.asarray(p["true_deg"], float), "fitted": fitted, "water": np.asarray(p["water"]),
+             "used": np.isfinite(fitted)}
+    u = on_branch(pairs, prov["fold_deg"]) if prov.get("fold_deg") else pairs["used"]
+    keep = {k: v for k, v in prov.items() if k not in ("waters", "excluded", "n_pairs", "rms_before_deg",
+                                                       "rms_after_deg", "median_contrast", "created_utc", "method")}
+    return fit_mismatch_correction(pairs["true"][u], fitted[u], pairs["water"][u], degree=degree,
+                                   exclude=prov.get("excluded", ()), contrast=contrast[u], provenance=keep)
+
+
 __all__ = ["DEFAULT_ELEVATIONS", "DEFAULT_REPEATS", "TRAIN_SEED", "TRAIN_SEED_OFFSET", "fit_mitsuba_correction",
-           "fit_training_frames", "render_training_frames", "training_geometry"]
+           "fit_training_frames", "refit_from_provenance", "render_training_frames", "training_geometry"]

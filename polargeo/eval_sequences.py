@@ -46,6 +46,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from formats import InputError
+from render.settings import FrameConfig
 from scenes.worlds import World, clip_rng, load_prior
 
 __all__ = ["EVAL_SEED", "RESERVED_PLACES", "WORLD_VARIANTS", "RenderConfig", "TestSpec", "cross_site_specs",
@@ -75,16 +76,15 @@ CLOUDY_OVERCAST, CLOUDY_DIMMING = 0.4, 0.6
 
 
 @dataclasses.dataclass(frozen=True)
-class RenderConfig:
-    """Render settings shared by every test sequence (all part of the cache key)."""
+class RenderConfig(FrameConfig):
+    """Render settings shared by every test sequence (all part of the cache key).
 
-    size: int = 64
-    spp: int = 32
+    The frame settings of :class:`render.settings.FrameConfig` (image size,
+    field of view, path depth, sky, spectral, samples per pixel, sensor
+    model), with the evaluation's seed and the frames per day.
+    """
+
     frames: int = 32
-    fov_deg: float = 185.0
-    max_depth: int = 64
-    sky: str = "rayleigh"
-    sensor: bool = True
     seed: int = EVAL_SEED
 
 
@@ -110,11 +110,13 @@ class TestSpec:
 
     def key(self, config: RenderConfig) -> str:
         cfg = dataclasses.asdict(config)
+        if not cfg["spectral"]:        # off, it leaves the keys of earlier evaluations as they were
+            del cfg["spectral"]
         if self.max_depth is not None:
             cfg["max_depth"] = int(self.max_depth)
         return json.dumps({"config": cfg, "site": self.site, "id": self.sequence_id, "date": self.date,
                            "lat": round(self.lat, 9), "lon": round(self.lon, 9), "heading": round(self.heading_deg, 9),
-                           "world": [round(float(x), 12) for x in self.world.to_vector()],
+                           "world": self.world.key(),
                            "arc": [round(a, 6) for a in self.arc]}, sort_keys=True)
 
     def folder(self, cache: str | Path, config: RenderConfig) -> Path:
@@ -166,13 +168,17 @@ def _site_spec(protocol: str, site, k: int, date: str, seed: int, partial: bool)
                     date=date, lat=site.lat, lon=site.lon, heading_deg=heading, world=world, arc=arc)
 
 
-def cross_site_specs(sites: Sequence[str], days: int, seed: int = EVAL_SEED, partial_every: int = 3) -> list[TestSpec]:
-    """Each site's ``days`` chronological days through its capture months; every ``partial_every``-th a partial arc."""
+def _sites_for(sites: Sequence[str], days: int) -> list:
+    """The named sites, once ``days`` (test days per site) is known to be >= 1."""
     if int(days) < 1:
         raise InputError("--days", f"must be >= 1 (got {days})")
+    return [_site(name) for name in sites]
+
+
+def cross_site_specs(sites: Sequence[str], days: int, seed: int = EVAL_SEED, partial_every: int = 3) -> list[TestSpec]:
+    """Each site's ``days`` chronological days through its capture months; every ``partial_every``-th a partial arc."""
     out = []
-    for name in sites:
-        s = _site(name)
+    for s in _sites_for(sites, days):
         for k, date in enumerate(_spread(_capture_days(s, int(s.day[:4])), int(days))):
             out.append(_site_spec("cross-site", s, k, date, seed, partial_every > 0 and k % partial_every == partial_every - 1))
     return out
@@ -180,11 +186,8 @@ def cross_site_specs(sites: Sequence[str], days: int, seed: int = EVAL_SEED, par
 
 def same_site_specs(sites: Sequence[str], days: int, seed: int = EVAL_SEED, split: float = 0.85) -> list[TestSpec]:
     """``days`` days from the last ``1 − split`` of each site's capture period (the chronological test part)."""
-    if int(days) < 1:
-        raise InputError("--days", f"must be >= 1 (got {days})")
     out = []
-    for name in sites:
-        s = _site(name)
+    for s in _sites_for(sites, days):
         cal = _capture_days(s, int(s.day[:4]))
         test = cal[int(np.ceil(float(split) * len(cal))):]
         if not test:
@@ -280,7 +283,8 @@ def render_test_sequence(spec: TestSpec, cache: str | Path, config: RenderConfig
         if not _frame_done(path, tag):
             stokes, attrs = render_frame(utc=format_utc(t), lat=spec.lat, lon=spec.lon, heading_deg=spec.heading_deg,
                                          water=water, size=config.size, spp=config.spp, max_depth=depth,
-                                         sky=config.sky, fov_deg=config.fov_deg, seed=seed, **render_kwargs(w))
+                                         sky=config.sky, fov_deg=config.fov_deg, spectral=config.spectral, seed=seed,
+                                         **render_kwargs(w))
             usable = inside
             if config.sensor:
                 stokes, usable = apply_sensor(stokes, exposure=w.exposure, full_well_e=w.full_well_e,

@@ -40,10 +40,12 @@ from formats import InputError, MissingFileError, read_json, write_json
 from polargeo.eval_sequences import (EVAL_SEED, RenderConfig, TestSpec, cross_site_specs, describe,
                                      render_test_sequence, same_site_specs, unrendered_fields, worlds_specs)
 from polargeo.estimators import ESTIMATORS, Estimate, available, default_checkpoint, run_estimator
+from polargeo.evaluate_training import (SAME_SITE_TRAINING, SMALL_MODEL, SMALL_TRAINING, checkpoint_excluded_sites,
+                                        same_site_split_date, train_excluding, train_same_site)
 from polargeo.results import PROTOCOLS, make_report, make_row, write_report
 
-__all__ = ["DEFAULT_CACHE", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites", "evaluate", "plan_sequences",
-           "train_excluding"]
+__all__ = ["DEFAULT_CACHE", "SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites",
+           "evaluate", "plan_sequences", "same_site_split_date", "train_excluding", "train_same_site"]
 
 DEFAULT_CACHE = Path("eval_cache")
 Progress = Callable[[str, int, int], None]
@@ -67,26 +69,6 @@ def plan_sequences(protocol: str, sites: Sequence[str] | None, days: int, varian
     if not specs:
         raise InputError("--protocol", f"{protocol}: no test sequences for these options", "name sites or variants")
     return specs
-
-
-def checkpoint_excluded_sites(checkpoint: str | Path) -> set[str]:
-    """The sites a checkpoint's training excluded (every ``exclude_sites`` list in its JSON sidecar)."""
-    from learned.checkpoint import read_meta
-
-    found: set[str] = set()
-
-    def walk(x):
-        if isinstance(x, dict):
-            for k, v in x.items():
-                if k == "exclude_sites" and isinstance(v, list):
-                    found.update(str(s) for s in v)
-                else:
-                    walk(v)
-        elif isinstance(x, list):
-            for v in x:
-                walk(v)
-    walk(read_meta(checkpoint))
-    return found
 
 
 def _shown_path(path) -> str:
@@ -115,6 +97,21 @@ def _file_digest(path: Path | None) -> str | None:
     stem = path.with_suffix("") if path.suffix in (".safetensors", ".json") else path
     w = stem.with_suffix(".safetensors")
     return hashlib.sha256(w.read_bytes()).hexdigest()[:16] if w.is_file() else None
+
+
+def _sigma_calibration(path: Path | None) -> dict[str, float] | None:
+    """The σ calibration a checkpoint's JSON carries (scale, floor), or None."""
+    if path is None:
+        return None
+    from learned.checkpoint import read_meta
+
+    c = read_meta(path).get("sigma_calibration")
+    return None if not isinstance(c, dict) else {"scale": c.get("scale"), "floor_deg": c.get("floor_deg")}
+
+
+def _checkpoint_key(path: Path | None) -> list | None:
+    """What of a checkpoint changes an estimate: its weights and its σ calibration."""
+    return None if path is None else [_file_digest(path), _sigma_calibration(path)]
 
 
 def _cached_estimate(folder: Path, name: str, key: str, compute: Callable[[], Estimate]) -> Estimate:
@@ -222,6 +219,26 @@ def _checkpoint_for(spec: TestSpec, protocol: str, ckpt: Path | None, train_miss
     return ckpt, "", ()
 
 
+def _same_site_a_row(spec: TestSpec, folder: Path, name: str, ckpt_a: Path, code: str) -> dict[str, Any]:
+    """The row of learned estimator ``name`` with the same-site (a) checkpoint (named ``NAME_a``)."""
+    t0 = time.perf_counter()
+    key = json.dumps([name, _checkpoint_key(ckpt_a), code])
+    est = _cached_estimate(folder, f"{name}_a", key, lambda: _guarded(name, folder, ckpt_a))
+    note = f"(a) fine-tuned on {spec.site}'s library days before {same_site_split_date(spec.site)}"
+    return _row("same-site", spec, f"{name}_a", dataclasses.replace(est, flags=est.flags + (note,)),
+                time.perf_counter() - t0)
+
+
+def _estimator_info(names: Sequence[str], with_a: bool) -> dict[str, dict]:
+    info = {n: ESTIMATORS[n].info() for n in names}
+    if with_a:
+        for n in names:
+            if ESTIMATORS[n].learned:
+                info[f"{n}_a"] = {**info[n], "description": info[n]["description"] + "; the checkpoint fine-tuned on "
+                                  "the test site's first 85 % (same-site (a))"}
+    return info
+
+
 def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Path | None = None,
              days: int = 3, config: RenderConfig = RenderConfig(), estimators: Sequence[str] | None = None,
              checkpoint: str | Path | None = None, variants: Sequence[str] | None = None,
@@ -252,8 +269,11 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     train_missing : bool
         Cross-site: train a small model (:data:`SMALL_MODEL`, :data:`SMALL_TRAINING`)
         without each site that no checkpoint excludes, from ``libraries``.
+        Same-site: also run protocol (a), the checkpoint fine-tuned on each
+        site's first 85 % (:func:`train_same_site`); its rows are the learned
+        estimators' names with ``_a``.
     train_steps : int, optional
-        Steps of each such model (default ``SMALL_TRAINING["steps"]``).
+        Steps of each such model (default ``SMALL_TRAINING["steps"]``, ``SAME_SITE_TRAINING["steps"]``).
     """
     t_start = time.perf_counter()
     specs = plan_sequences(protocol, sites, days, variants)
@@ -276,6 +296,12 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
         for site in sorted({s.site for s in specs}):      # before any render: bad libraries fail fast
             if ckpt is None or site not in checkpoint_excluded_sites(ckpt):
                 train_excluding(site, libraries, cache, steps=train_steps)
+    same_a: dict[str, Path] = {}
+    if train_missing and protocol == "same-site" and wants_learned:
+        if ckpt is None:
+            raise MissingFileError("--checkpoint", "same-site (a) fine-tunes a checkpoint", "give --checkpoint PATH")
+        for site in sorted({s.site for s in specs}):
+            same_a[site] = train_same_site(site, libraries, cache, ckpt, steps=train_steps)
     folders = []
     for i, s in enumerate(specs):
         folders.append(render_test_sequence(s, cache, config))
@@ -293,11 +319,13 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
                 skipped[(n, s.site)] = why
         if not ESTIMATORS[n].learned or use is not None:
             t0 = time.perf_counter()
-            key = json.dumps([n, _file_digest(use), code])
+            key = json.dumps([n, _checkpoint_key(use), code])
             est = _cached_estimate(f, n, key, lambda: _guarded(n, f, use))
             if note:
                 est = dataclasses.replace(est, flags=est.flags + note)
             rows.append(_row(protocol, s, n, est, time.perf_counter() - t0))
+        if ESTIMATORS[n].learned and s.site in same_a:
+            rows.append(_same_site_a_row(s, f, n, same_a[s.site], code))
         if progress is not None:
             progress("locate", i, len(jobs))
     not_run += [{"estimator": n, "site": site, "reason": why} for (n, site), why in sorted(skipped.items())]
@@ -309,10 +337,11 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
                 **dataclasses.asdict(config),
                 "sites": sorted({s.site for s in specs}), "variants": sorted({s.variant for s in specs}),
                 "checkpoint": None if ckpt is None else _shown_path(ckpt), "checkpoint_sha256_16": ck_digest,
+                "checkpoint_sigma_calibration": _sigma_calibration(ckpt),
                 "cache": str(cache)}
     report = make_report(protocol, rows, command=command or f"polargeo evaluate --protocol {protocol}",
                          seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed},
-                         settings=settings, estimators={n: ESTIMATORS[n].info() for n in names}, not_run=not_run,
+                         settings=settings, estimators=_estimator_info(names, bool(same_a)), not_run=not_run,
                          wall_s=time.perf_counter() - t_start)
     folder = Path(out) if out else Path("results") / protocol
     path = write_report(folder, report)
@@ -320,34 +349,3 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
 
     build_reports([folder], None, figures=figures)
     return path
-
-
-#: Training inside evaluate (``train_missing``): sized for a 2-core CPU (minutes); scale with ``train_steps``.
-SMALL_TRAINING = {"steps": 300, "batch_size": 8, "warmup_steps": 20, "val_every": 100, "val_sequences": 16,
-                  "ckpt_every": 50, "log_every": 25}
-SMALL_MODEL = {"image_size": 32, "d_model": 64, "n_layers": 2, "n_heads": 4}
-
-
-def train_excluding(site: str, libraries: Sequence[str | Path], cache: str | Path, *, steps: int | None = None,
-                    seed: int = EVAL_SEED, progress: bool = False) -> Path:
-    """A small checkpoint trained on the site libraries with ``site`` excluded (resumable); returns its weights."""
-    from learned.train import run_training
-
-    if not libraries:
-        raise MissingFileError("--library", "training a model without a test site needs the site libraries",
-                               "build them with `polargeo library build` and pass --library FILE (repeatable)")
-    for lib in libraries:
-        if not Path(lib).is_file():
-            raise MissingFileError("--library", f"{lib} does not exist", "build it with `polargeo library build`")
-    out = Path(cache) / "checkpoints" / f"without_{site}"
-    final = out / "final.safetensors"
-    if final.is_file() and site in checkpoint_excluded_sites(final):
-        return final
-    opts = dict(SMALL_TRAINING, seed=int(seed))
-    if steps is not None:
-        opts["steps"] = int(steps)
-    run_training(str(out), model_overrides=dict(SMALL_MODEL),
-                 data={"source": "synth", "libraries": [str(p) for p in libraries], "exclude_sites": [site],
-                       "val_sites": []},
-                 train_options=opts, command=f"polargeo evaluate --train-missing (without {site})", progress=progress)
-    return final

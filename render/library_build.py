@@ -30,8 +30,9 @@ import numpy as np
 
 from formats import InputError
 from formats.library import META_FIELDS, Library, LibraryChunk, LibraryError, merge_libraries, write_library
+from render.settings import FrameConfig
 from scenes import load_site
-from scenes.worlds import WORLD_FIELDS, World, clip_rng, load_prior
+from scenes.worlds import WORLD_FIELDS, OccludersAndClouds, World, clip_rng, load_prior
 
 __all__ = ["BuildConfig", "ClipSpec", "plan_clips", "build_library", "merge_parts", "parts_dir",
            "parse_shard", "render_clip", "render_world_frame", "rendered_world_fields", "unrendered_world_fields",
@@ -41,7 +42,8 @@ __all__ = ["BuildConfig", "ClipSpec", "plan_clips", "build_library", "merge_part
 _RENDER_FIELDS = {"sky_ratio": "sky_ratio", "depth_m": "depth_m", "tilt_deg": "surface_tilt_deg",
                   "tilt_azimuth_deg": "surface_tilt_azimuth_deg", "sky_dolp_max": "sky_dolp_max",
                   "overcast_fraction": "overcast_fraction", "sun_dimming": "sun_dimming",
-                  "wind_speed_m_s": "wind_speed_m_s"}
+                  "wind_speed_m_s": "wind_speed_m_s",
+                  **{f.name: f.name for f in dataclasses.fields(OccludersAndClouds)}}
 _WATER_FIELDS = ("visibility_m", "albedo", "g", "p_max", "depolarization", "n_water")
 _SENSOR_FIELDS = ("full_well_e", "read_noise_e", "exposure", "bit_depth")
 
@@ -59,20 +61,13 @@ def rendered_world_fields() -> tuple[str, ...]:
 
 
 @dataclasses.dataclass(frozen=True)
-class BuildConfig:
-    """How frames are rendered and clips cut (recorded in every part)."""
+class BuildConfig(FrameConfig):
+    """How frames are rendered (:class:`render.settings.FrameConfig`) and clips cut (recorded in every part)."""
 
-    size: int = 64
-    spp: int = 32
-    max_depth: int = 64
-    sky: str = "rayleigh"
-    fov_deg: float = 185.0
     frame_step_min: float = 10.0
     clip_frames: int = 6
     min_elevation_deg: float = 2.0
-    seed: int = 0
     dtype: str = "float16"
-    sensor: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,9 +82,12 @@ class ClipSpec:
     world: World
 
     def key(self, config: BuildConfig) -> str:
-        return json.dumps({"config": dataclasses.asdict(config), "site": self.site, "clip": self.clip_id,
+        cfg = dataclasses.asdict(config)
+        if not cfg["spectral"]:        # off, it leaves the keys of older builds as they were
+            del cfg["spectral"]
+        return json.dumps({"config": cfg, "site": self.site, "clip": self.clip_id,
                            "utc_s": [round(t, 3) for t in self.utc_s], "heading": round(self.heading_deg, 9),
-                           "world": [round(float(x), 12) for x in self.world.to_vector()]}, sort_keys=True)
+                           "world": self.world.key()}, sort_keys=True)
 
 
 def parse_shard(text: str | None) -> tuple[int, int]:
@@ -208,7 +206,7 @@ def render_world_frame(world: World, config: BuildConfig, seed: int, *, heading_
            dict(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg)))
     stokes, attrs = render_frame(**sun, heading_deg=float(heading_deg), water=world.water("world"),
                                  size=config.size, spp=config.spp, max_depth=config.max_depth, sky=config.sky,
-                                 fov_deg=config.fov_deg, seed=int(seed), **extra)
+                                 fov_deg=config.fov_deg, seed=int(seed), spectral=config.spectral, **extra)
     inside = image_circle(config.size, config.size, config.fov_deg)
     usable = inside
     if config.sensor:

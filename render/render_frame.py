@@ -28,7 +28,6 @@ noise (σ = 2 px: the variance of that part drops ≈ 4πσ² ≈ 50-fold). With
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import os
 from pathlib import Path
@@ -36,7 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from render.clouds import request_clouds
+from render.ms_filter import filter_multiple_scattering
+from render.occluders import request_occluders
 from render.scene import SKY_DOLP_MAX, SKY_MODELS, SceneSettings, WaterScene
+from scenes.worlds import OccludersAndClouds
 
 #: Default volpath depth: enough for turbid water (S0 within ~1% of depth 128 there; clear
 #: water converges by 8). Russian roulette from depth 5 keeps the mean path much shorter.
@@ -68,57 +71,10 @@ def sun_from_time(utc, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         return float(np.asarray(el)), float(np.asarray(az)) % 360.0
 
 
-def _gaussian_masked(field: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
-    """Normalized Gaussian convolution of ``field[..., c]`` over ``mask`` (zero outside it)."""
-    from scipy.ndimage import gaussian_filter
-
-    m = mask.astype(np.float64)
-    den = gaussian_filter(m, sigma, mode="constant")
-    out = np.empty_like(field, dtype=np.float64)
-    for c in range(field.shape[-1]):
-        num = gaussian_filter(field[..., c] * m, sigma, mode="constant")
-        out[..., c] = np.where(m > 0, num / np.maximum(den, 1e-12), 0.0)
-    return out
-
-
-@functools.lru_cache(maxsize=64)
-def _filter_regions(size: int, fov_deg: float, n_water: float, tilt_deg: float = 0.0,
-                    tilt_rel_azimuth_deg: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels inside the image circle, inside and outside Snell's window.
-
-    The window is the cone of half-angle θc around the surface normal
-    (tilted by ``tilt_deg`` toward ``tilt_rel_azimuth_deg``, the tilt azimuth
-    minus the camera heading).
-    """
-    from physics.fisheye import FisheyeCamera, pixel_polar
-    from physics.snell import critical_angle_deg
-
-    zen, phi, inside = (np.radians(np.asarray(a)) if i < 2 else np.asarray(a)
-                        for i, a in enumerate(pixel_polar(FisheyeCamera.square(size, fov_deg))))
-    alpha = phi - 0.5 * np.pi                     # azimuth relative to the heading
-    t, a = np.radians(tilt_deg), np.radians(tilt_rel_azimuth_deg)
-    cos_n = (np.sin(zen) * np.sin(alpha) * np.sin(t) * np.sin(a)
-             + np.sin(zen) * np.cos(alpha) * np.sin(t) * np.cos(a) + np.cos(zen) * np.cos(t))
-    window = cos_n > np.cos(np.radians(float(critical_angle_deg(n_water))))
-    return inside & window, inside & ~window
-
-
-def filter_multiple_scattering(ms: np.ndarray, size: int, fov_deg: float, n_water: float,
-                               sigma_px: float, tilt_deg: float = 0.0,
-                               tilt_rel_azimuth_deg: float = 0.0) -> np.ndarray:
-    """Low-pass the multiply-scattered Stokes image separately inside/outside Snell's window."""
-    out = np.zeros_like(ms, dtype=np.float64)
-    regions = _filter_regions(int(size), float(fov_deg), float(n_water), round(float(tilt_deg), 6),
-                              round(float(tilt_rel_azimuth_deg) % 360.0, 6))
-    for region in regions:
-        if region.any():
-            out += _gaussian_masked(ms.astype(np.float64), region, sigma_px) * region[..., None]
-    return out.astype(np.float32)
-
-
 @dataclasses.dataclass(frozen=True)
-class RenderRequest:
-    """Everything that determines a rendered frame (validated)."""
+class RenderRequest(OccludersAndClouds):
+    """Everything that determines a rendered frame (validated); the occluder and cloud fields are
+    those of :class:`scenes.worlds.OccludersAndClouds`."""
 
     sun_elevation_deg: float
     sun_azimuth_deg: float
@@ -139,6 +95,7 @@ class RenderRequest:
     overcast_fraction: float = 0.0
     sun_dimming: float = 1.0
     wind_speed_m_s: float = 0.0
+    spectral: bool = False
 
     def filter_px(self) -> float:
         """The multiple-scattering filter width [px] (default size/32; 0 = off; none for max_depth 2)."""
@@ -173,6 +130,10 @@ def _validate(req: RenderRequest):
             raise ValueError(f"{name} must be in [0, 1] (got {v})")
     if not (math.isfinite(req.wind_speed_m_s) and req.wind_speed_m_s >= 0):
         raise ValueError(f"wind_speed_m_s must be >= 0 (got {req.wind_speed_m_s})")
+    if req.cloud_cover > 0 and req.sky != "rayleigh":
+        raise ValueError(f"cloud_cover > 0 needs sky='rayleigh' (got sky={req.sky!r})")
+    request_occluders(req, 0)      # validates the occluder fields
+    request_clouds(req)            # and the cloud fields
     return water
 
 
@@ -193,9 +154,15 @@ def make_request(sun_elevation_deg: float, sun_azimuth_deg: float, **settings) -
             kw[k] = conv[k](v)
         elif k in ("water", "sky") or (k == "ms_filter_px" and v is None):
             kw[k] = v
+        elif k == "spectral":
+            kw[k] = bool(v)
         else:
             kw[k] = float(v)
     return RenderRequest(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg), **kw)
+
+
+#: RenderRequest fields added after the first key layout (left out of the key at their defaults).
+_LATER_FIELDS = tuple(f.name for f in dataclasses.fields(OccludersAndClouds)) + ("spectral",)
 
 
 def request_key(req: RenderRequest) -> str:
@@ -216,6 +183,10 @@ def request_key(req: RenderRequest) -> str:
     import mitsuba as mi
 
     d = dataclasses.asdict(req)
+    base = RenderRequest(req.sun_elevation_deg, req.sun_azimuth_deg)
+    for name in _LATER_FIELDS:        # at their defaults, later fields leave older keys unchanged
+        if getattr(req, name) == getattr(base, name):
+            del d[name]
     d["water"] = load_water(req.water).to_dict()
     d["ms_filter_px"] = req.filter_px()
     d["mitsuba"] = [mi.__version__, mi.variant()]
@@ -226,13 +197,24 @@ def request_key(req: RenderRequest) -> str:
 def render_stokes(req: RenderRequest) -> np.ndarray:
     """Render one frame: float32 [H, W, 4] Stokes (S0..S3) in the image frame."""
     water = _validate(req)
+    occluders, clouds = request_occluders(req, req.seed), request_clouds(req)
     common = dict(size=int(req.size), fov_deg=float(req.fov_deg), sky=req.sky, n_water=water.n_water,
                   waves=req.wind_speed_m_s > 0)
+    if occluders:
+        common["occluders"] = True
+    if clouds is not None:
+        common["clouds"] = True
+    if req.spectral:
+        common["spectral"] = True
     frame = dict(sun_elevation_deg=req.sun_elevation_deg, sun_azimuth_deg=req.sun_azimuth_deg,
                  water=water, heading_deg=req.heading_deg, depth_m=req.depth_m, sky_ratio=req.sky_ratio,
                  surface_tilt_deg=req.surface_tilt_deg, surface_tilt_azimuth_deg=req.surface_tilt_azimuth_deg,
                  sky_dolp_max=req.sky_dolp_max, overcast_fraction=req.overcast_fraction,
                  sun_dimming=req.sun_dimming, wind_speed_m_s=req.wind_speed_m_s)
+    if occluders:
+        frame.update(occluders=occluders, occluder_reflectance=req.occluder_reflectance)
+    if clouds is not None:
+        frame["clouds"] = clouds
     full_scene = get_scene(SceneSettings(max_depth=int(req.max_depth), **common))
     full_scene.set_frame(**frame)
     full = full_scene.render(req.spp, req.seed)
@@ -251,7 +233,12 @@ def renderer_description(req: RenderRequest) -> str:
     """The ``renderer`` header attribute: what made the frame."""
     import mitsuba as mi
 
-    return (f"polargeo/mitsuba {mi.__version__} {mi.variant()} volpath max_depth={req.max_depth} "
+    variant = mi.variant()
+    if req.spectral:
+        from render.spectral import spectral_variant
+
+        variant = f"{spectral_variant(variant)} (QE-weighted)"
+    return (f"polargeo/mitsuba {mi.__version__} {variant} volpath max_depth={req.max_depth} "
             f"spp={req.spp} sky={req.sky} ms_filter_px={req.filter_px():g} seed={req.seed}")
 
 
@@ -263,7 +250,7 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
                  ms_filter_px: float | None = None, seed: int = 0, surface_tilt_deg: float = 0.0,
                  surface_tilt_azimuth_deg: float = 0.0, sky_dolp_max: float = SKY_DOLP_MAX,
                  overcast_fraction: float = 0.0, sun_dimming: float = 1.0,
-                 wind_speed_m_s: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
+                 wind_speed_m_s: float = 0.0, **scene_fields) -> tuple[np.ndarray, dict[str, Any]]:
     """Render one frame from a sun position, or from (lat, lon, UTC).
 
     Parameters
@@ -308,6 +295,14 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
         Fraction of the direct sun reaching the surface [0..1] (cloud over the sun).
     wind_speed_m_s : float
         Wind speed [m/s]: Cox–Munk wave slopes on the surface (0 = flat).
+    **scene_fields
+        The occluder (``occluder_count``, ``occluder_radius_min_deg``,
+        ``occluder_radius_max_deg``, ``occluder_distance_m``,
+        ``occluder_reflectance``, ``occluder_seed``) and patchy-cloud
+        (``cloud_cover``, ``cloud_scale_deg``, ``cloud_brightness``,
+        ``cloud_sun_transmittance``, ``cloud_seed``) fields of
+        :class:`RenderRequest` (:mod:`render.occluders`, :mod:`render.clouds`);
+        all off by default.
 
     Returns
     -------
@@ -342,7 +337,7 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
                        fov_deg=fov_deg, ms_filter_px=ms_filter_px, seed=seed,
                        surface_tilt_deg=surface_tilt_deg, surface_tilt_azimuth_deg=surface_tilt_azimuth_deg,
                        sky_dolp_max=sky_dolp_max, overcast_fraction=overcast_fraction, sun_dimming=sun_dimming,
-                       wind_speed_m_s=wind_speed_m_s)
+                       wind_speed_m_s=wind_speed_m_s, **scene_fields)
     stokes = render_stokes(req)
     from scenes import load_water
 
@@ -360,6 +355,8 @@ def render_frame(sun_elevation_deg: float | None = None, sun_azimuth_deg: float 
     }
     if req.surface_tilt_deg:
         attrs.update(surface_tilt_deg=req.surface_tilt_deg, surface_tilt_azimuth_deg=req.surface_tilt_azimuth_deg)
+    base = RenderRequest(req.sun_elevation_deg, req.sun_azimuth_deg)
+    attrs.update({k: getattr(req, k) for k in _LATER_FIELDS if getattr(req, k) != getattr(base, k)})
     if by_time:
         attrs.update(utc=utc, lat=float(lat), lon=float(lon))
     return stokes, attrs

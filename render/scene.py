@@ -20,6 +20,13 @@ Light:
   (≈ 0.1 for a clear sky); it is reached by BSDF sampling only
   (``sampling_weight`` 0), so next-event estimation always picks the sun.
 
+Optional, each a :class:`SceneSettings` switch that is off by default (the
+default scene dictionary is unchanged): dark Lambertian spheres in the
+water, occluders such as fish (:mod:`render.occluders`); patchy cloud on the
+Rayleigh dome (:mod:`render.clouds`); and the spectral polarized variant
+with sun, sky, water and sensor spectra (:mod:`render.spectral`), whose
+output is still the QE-weighted monochrome Stokes frame.
+
 Everything that changes between frames (sun, heading, depth, water optics,
 sky level) is updated in place through ``mi.traverse``, so a
 :class:`WaterScene` compiles its kernel once and renders a whole sequence
@@ -37,6 +44,7 @@ import numpy as np
 
 from physics import cox_munk_mean_square_slope
 from render.mitsuba_setup import setup_mitsuba
+from render.settings import ImageSettings
 
 #: Half-size of the surface rectangle [m]: "infinite" for a camera a few metres deep.
 SURFACE_HALF_SIZE_M = 1.0e4
@@ -46,21 +54,15 @@ SKY_DOLP_MAX = 0.75
 
 
 @dataclasses.dataclass(frozen=True)
-class SceneSettings:
-    """What fixes the compiled kernel of a scene.
+class SceneSettings(ImageSettings):
+    """What fixes the compiled kernel of a scene: the image settings (size, fov_deg, max_depth,
+    sky, spectral: :class:`render.settings.ImageSettings`) and these.
 
     Attributes
     ----------
-    size : int
-        Square image size [px].
-    fov_deg : float
-        Full field of view of the fisheye [°].
     max_depth : int
-        ``volpath`` path depth: 2 = single scattering (plus the sky seen
-        directly through the window); larger adds multiple scattering.
-    sky : str
-        ``"rayleigh"`` (Rayleigh-polarized dome), ``"uniform"`` (unpolarized
-        dome) or ``"none"``.
+        ``volpath`` path depth (default 16 here): 2 = single scattering
+        (plus the sky seen directly through the window).
     n_water : float
         Refractive index of the water [unitless].
     rr_depth : int
@@ -68,15 +70,19 @@ class SceneSettings:
     waves : bool
         A wind-roughened surface (``wavy_dielectric``, slopes set per frame
         from the wind speed) instead of the flat ``dielectric``.
+    occluders : bool
+        :data:`render.occluders.OCCLUDER_SLOTS` dark spheres in the water,
+        placed per frame (:mod:`render.occluders`); off: none in the scene.
+    clouds : bool
+        Patchy cloud on the Rayleigh sky, set per frame (:mod:`render.clouds`).
     """
 
-    size: int = 64
-    fov_deg: float = 185.0
     max_depth: int = 16
-    sky: str = "rayleigh"
     n_water: float = 1.333
     rr_depth: int = 5
     waves: bool = False
+    occluders: bool = False
+    clouds: bool = False
 
     def __post_init__(self):
         if int(self.size) < 2:
@@ -89,6 +95,8 @@ class SceneSettings:
             raise ValueError(f"unknown sky model {self.sky!r}; known: {', '.join(SKY_MODELS)}")
         if not float(self.n_water) > 1.0:
             raise ValueError(f"n_water must be > 1 (got {self.n_water})")
+        if self.clouds and self.sky != "rayleigh":
+            raise ValueError(f"patchy cloud needs the rayleigh sky (got sky={self.sky!r})")
 
 
 def scene_dict(settings: SceneSettings) -> dict:
@@ -124,7 +132,35 @@ def scene_dict(settings: SceneSettings) -> dict:
     elif settings.sky == "rayleigh":
         d["sky"] = {"type": "rayleigh_sky", "radiance": 0.0, "dolp_max": SKY_DOLP_MAX,
                     "sampling_weight": 0.0}
+        if settings.clouds:
+            d["sky"]["clouds"] = True
+    if settings.spectral:
+        _make_spectral(d, settings)
+    if settings.occluders:
+        from render.occluders import OCCLUDER_SLOTS, PARKED_RADIUS_M, PARKED_Z_M
+
+        d["occluder_bsdf"] = {"type": "diffuse", "reflectance": 0.05}
+        for i in range(OCCLUDER_SLOTS):   # a dark Lambertian sphere in the water (parked until placed)
+            d[f"occluder_{i}"] = {"type": "sphere", "center": [0.0, 0.0, PARKED_Z_M], "radius": PARKED_RADIUS_M,
+                                  "bsdf": {"type": "ref", "id": "occluder_bsdf"},
+                                  "exterior": {"type": "ref", "id": "water"}}
     return d
+
+
+def _make_spectral(d: dict, settings: SceneSettings) -> None:
+    """Turn the scene dictionary's scalars into spectra (neutral values; set per frame)."""
+    from render.spectral import GRID, regular_spectrum, sensor_weight
+
+    ones = np.ones(len(GRID))
+    d["camera"]["srf"] = regular_spectrum(sensor_weight())   # wavelengths sampled ∝ QE·λ
+    d["water"]["sigma_t"] = regular_spectrum(ones)
+    d["water"]["albedo"] = regular_spectrum(0.5 * ones)
+    d["sun"]["spectrum"] = regular_spectrum(ones)["values"]        # plugin spectra: values on GRID
+    d["sun"]["sigma_t_spectrum"] = regular_spectrum(ones)["values"]
+    if settings.sky == "uniform":
+        d["sky"]["radiance"] = regular_spectrum(np.linspace(1.0, 2.0, len(GRID)))   # not constant: stays a spectrum
+    elif settings.sky == "rayleigh":
+        d["sky"]["spectrum"] = regular_spectrum(ones)["values"]
 
 
 class WaterScene:
@@ -136,7 +172,10 @@ class WaterScene:
     """
 
     def __init__(self, settings: SceneSettings = SceneSettings()):
-        setup_mitsuba()
+        from render.mitsuba_setup import choose_variant
+        from render.spectral import spectral_variant
+
+        self.variant = setup_mitsuba(spectral_variant(choose_variant()) if settings.spectral else None)
         import mitsuba as mi
 
         self.settings = settings
@@ -148,7 +187,8 @@ class WaterScene:
                   heading_deg: float = 0.0, depth_m: float = 1.0, sky_ratio: float = 0.1,
                   surface_tilt_deg: float = 0.0, surface_tilt_azimuth_deg: float = 0.0,
                   sky_dolp_max: float = SKY_DOLP_MAX, overcast_fraction: float = 0.0,
-                  sun_dimming: float = 1.0, wind_speed_m_s: float = 0.0) -> dict:
+                  sun_dimming: float = 1.0, wind_speed_m_s: float = 0.0, occluders=(),
+                  occluder_reflectance: float = 0.05, clouds=None) -> dict:
         """Update the sun, camera, water and sky for the next render.
 
         Parameters
@@ -182,12 +222,20 @@ class WaterScene:
             A nuisance: the flat surface tilted by this angle [°, < 45] toward
             this azimuth [°] (a long swell seen over a small patch); the
             surface plane still passes through the origin above the camera.
+        occluders : sequence of render.occluders.Occluder
+            Dark spheres in the water (needs ``SceneSettings(occluders=True)``).
+        occluder_reflectance : float
+            Their diffuse reflectance [0, 1].
+        clouds : render.clouds.CloudField or None
+            Patchy cloud (needs ``SceneSettings(clouds=True)``); a cloud in
+            front of the sun dims it by its ``sun_factor`` on top of ``sun_dimming``.
 
         Returns
         -------
         dict
             The refracted-sun geometry (:func:`physics.refracted_sun`).
         """
+        setup_mitsuba(self.variant)
         import mitsuba as mi
 
         from physics import refracted_sun, surface_normal
@@ -205,6 +253,12 @@ class WaterScene:
                         ("sun_dimming", sun_dimming)):
             if not (math.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"{name} must be in [0, 1] (got {v})")
+        if occluders and not self.settings.occluders:
+            raise ValueError("occluders need a scene built with SceneSettings(occluders=True)")
+        if clouds is not None and not self.settings.clouds:
+            raise ValueError("patchy cloud needs a scene built with SceneSettings(clouds=True)")
+        if not (math.isfinite(occluder_reflectance) and 0.0 <= occluder_reflectance <= 1.0):
+            raise ValueError(f"occluder_reflectance must be in [0, 1] (got {occluder_reflectance})")
         mss = cox_munk_mean_square_slope(wind_speed_m_s)
         if mss > 0 and not self.settings.waves:
             raise ValueError("wind_speed_m_s > 0 needs a scene built with SceneSettings(waves=True)")
@@ -215,7 +269,8 @@ class WaterScene:
         p["surface.to_world"] = (mi.Transform4f().to_frame(mi.Frame3f(mi.Vector3f([float(x) for x in normal])))
                                  @ mi.Transform4f().scale(SURFACE_HALF_SIZE_M))
         p["sun.direction"] = mi.Vector3f([float(x) for x in sun["direction"]])
-        p["sun.irradiance"] = float(sun["beam_factor"]) * float(sun_dimming)  # E_sun = 1 (undimmed)
+        cloud_factor = clouds.sun_factor(sun["to_sun_air"]) if clouds is not None else 1.0
+        p["sun.irradiance"] = float(sun["beam_factor"]) * float(sun_dimming) * cloud_factor  # E_sun = 1 (undimmed)
         if self.settings.waves:
             p["surface.bsdf.mean_square_slope"] = mss
         p["sun.t_avg"] = sun["t_avg"]
@@ -224,19 +279,26 @@ class WaterScene:
         p["sun.sigma_t"] = float(water.sigma_t_per_m)
         p["camera.heading"] = float(heading_deg)
         p["camera.depth"] = float(depth_m)
-        p["water.sigma_t.value.value"] = float(water.sigma_t_per_m)
-        p["water.albedo.value.value"] = float(water.albedo)
+        if not self.settings.spectral:
+            p["water.sigma_t.value.value"] = float(water.sigma_t_per_m)
+            p["water.albedo.value.value"] = float(water.albedo)
         p["water.phase_function.particle_fraction"] = float(water.particle_fraction)
         p["water.phase_function.g"] = float(water.g)
         p["water.phase_function.p_max"] = float(water.p_max)
         p["water.phase_function.depolarization"] = float(water.depolarization)
-        if self.settings.sky == "uniform":
+        if self.settings.sky == "uniform" and not self.settings.spectral:
             p["sky.radiance.value"] = float(sky_ratio) / math.pi  # E_sun = 1
         elif self.settings.sky == "rayleigh":
             p["sky.radiance"] = float(sky_ratio) / math.pi
             p["sky.sun"] = mi.Vector3f([float(x) for x in sun["to_sun_air"]])
             p["sky.dolp_max"] = float(sky_dolp_max)
             p["sky.overcast"] = float(overcast_fraction)
+        if self.settings.spectral:
+            self._set_spectra(water, float(sun_elevation_deg), float(sky_ratio))
+        if self.settings.clouds:
+            self._set_clouds(clouds)
+        if self.settings.occluders:
+            self._set_occluders(list(occluders), float(depth_m), float(occluder_reflectance))
         p.update()
         self.frame = dict(sun_elevation_deg=float(sun_elevation_deg), sun_azimuth_deg=float(sun_azimuth_deg),
                           heading_deg=float(heading_deg), depth_m=float(depth_m), water=water.name,
@@ -247,6 +309,47 @@ class WaterScene:
                           sun_dimming=float(sun_dimming), wind_speed_m_s=float(wind_speed_m_s))
         return sun
 
+    def _set_spectra(self, water, elevation_deg: float, sky_ratio: float) -> None:
+        import mitsuba as mi
+
+        from render.spectral import sun_and_sky, water_spectra
+
+        p = self.params
+        c, albedo = water_spectra(water)
+        sun, sky = sun_and_sky(elevation_deg, 1.0)    # sky: relative, QE-weighted mean 1
+        p["water.sigma_t.value.values"] = mi.Float(c.tolist())
+        # a regular spectrum needs some mass: an albedo of 1e-9 scatters nothing measurable
+        p["water.albedo.value.values"] = mi.Float(np.maximum(albedo, 1e-9).tolist())
+        p["sun.sigma_t_spectrum"] = mi.Float(c.tolist())
+        p["sun.spectrum"] = mi.Float(sun.tolist())
+        if self.settings.sky == "uniform":
+            p["sky.radiance.values"] = mi.Float((sky * max(sky_ratio, 1e-9) / math.pi).tolist())
+        elif self.settings.sky == "rayleigh":
+            p["sky.spectrum"] = mi.Float(sky.tolist())
+
+    def _set_clouds(self, clouds) -> None:
+        import mitsuba as mi
+
+        p = self.params
+        if clouds is None:
+            p["sky.cloud_threshold"] = mi.Float(1.0e3)   # nowhere cloud
+            return
+        p["sky.cloud_omega"] = mi.Float([float(x) for x in clouds.omega.ravel()])
+        p["sky.cloud_phase"] = mi.Float([float(x) for x in clouds.phase])
+        p["sky.cloud_kappa"] = mi.Float(float(clouds.kappa))
+        p["sky.cloud_threshold"] = mi.Float(float(clouds.threshold))
+        p["sky.cloud_brightness"] = mi.Float(float(clouds.brightness))
+
+    def _set_occluders(self, occluders, depth_m: float, reflectance: float) -> None:
+        import mitsuba as mi
+
+        from render.occluders import occluder_transforms
+
+        for i, (centre, radius) in enumerate(occluder_transforms(occluders, depth_m)):
+            self.params[f"occluder_{i}.to_world"] = (mi.Transform4f().translate([float(x) for x in centre])
+                                                     @ mi.Transform4f().scale(float(radius)))
+        self.params["occluder_bsdf.reflectance.value"] = float(reflectance)
+
     def render(self, spp: int = 64, seed: int = 0) -> np.ndarray:
         """Render the current frame: Stokes (S0, S1, S2, S3) in the image frame, float32 [H, W, 4]."""
         import mitsuba as mi
@@ -255,6 +358,7 @@ class WaterScene:
 
         if not self.frame:
             raise ValueError("call set_frame(...) before render()")
+        setup_mitsuba(self.variant)
         if int(spp) < 1:
             raise ValueError(f"spp must be >= 1 (got {spp})")
         img = mi.render(self.scene, spp=int(spp), seed=int(seed))

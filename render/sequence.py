@@ -80,7 +80,7 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
                     progress: Callable[[int, int, bool], None] | None = None,
                     surface_tilt_deg: float = 0.0, surface_tilt_azimuth_deg: float = 0.0,
                     sky_dolp_max: float = SKY_DOLP_MAX, overcast_fraction: float = 0.0,
-                    sun_dimming: float = 1.0, wind_speed_m_s: float = 0.0) -> Path:
+                    sun_dimming: float = 1.0, wind_speed_m_s: float = 0.0, **scene_fields) -> Path:
     """Render a day's time-lapse into ``folder`` (``frames/NNNN.exr`` + ``sequence.json``).
 
     Resumable: frames already on disk (complete files: every write is
@@ -102,7 +102,8 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
         Frames over the daylight span (the paper's 64).
     progress : callable, optional
         ``progress(i, n, skipped)`` after each frame.
-    Other parameters are those of :func:`render_frame` (``seed`` is offset by
+    Other parameters, and ``**scene_fields`` (occluders, patchy cloud,
+    ``spectral``), are those of :func:`render_frame` (``seed`` is offset by
     the frame index).
 
     Returns
@@ -129,7 +130,7 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
                         sky_ratio=sky_ratio, depth_m=depth_m, fov_deg=fov_deg, ms_filter_px=ms_filter_px,
                         surface_tilt_deg=surface_tilt_deg, surface_tilt_azimuth_deg=surface_tilt_azimuth_deg,
                         sky_dolp_max=sky_dolp_max, overcast_fraction=overcast_fraction, sun_dimming=sun_dimming,
-                        wind_speed_m_s=wind_speed_m_s)
+                        wind_speed_m_s=wind_speed_m_s, **scene_fields)
         for i, (t, e, a) in enumerate(zip(times, el, az)):
             name = frame_filename(i)
             path = folder / name

@@ -13,6 +13,12 @@ The water follows the same visibility → optics mapping as the water types
 (:mod:`scenes._load`): beam attenuation c = 4.8/V (Zaneveld & Pegau 2003),
 scattering b = ω·c and the particles' share f = 1 − b_w/b.
 
+Occluders (dark fish or a diver in the field of view) and patchy cloud are
+world fields too; a prior that leaves them at their defaults (none, a clear
+dome) draws nothing for them, so worlds drawn before they existed are drawn
+the same. Their layouts come from their own seed fields, not from the clip's
+generator.
+
 A world is stored in a library as a float vector in the order of
 :data:`WORLD_FIELDS` (:meth:`World.to_vector` / :meth:`World.from_vector`).
 """
@@ -34,8 +40,54 @@ PRIORS_FILE = Path(__file__).resolve().parent / "world_priors.toml"
 _DISTS = ("fixed", "uniform", "loguniform", "choice")
 
 
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class OccludersAndClouds:
+    """Occluders in the water and patchy cloud on the sky (both off by default).
+
+    Shared by :class:`World` and the renderer's request
+    (:class:`render.render_frame.RenderRequest`), which name them alike.
+
+    Attributes
+    ----------
+    occluder_count : float
+        Dark objects (fish, a diver) in the field of view, a whole number in
+        [0, 8] (0 = none).
+    occluder_radius_min_deg, occluder_radius_max_deg : float
+        Range of their angular radii seen from the camera [°], 0 < min <= max <= 30.
+    occluder_distance_m : float
+        Their distance from the camera [m] (shortened where the surface is nearer).
+    occluder_reflectance : float
+        Their diffuse (depolarizing) reflectance [0, 1].
+    occluder_seed : float
+        Seed of their directions and sizes, >= 0 (its whole part is used).
+    cloud_cover : float
+        Share of the sky dome covered by cloud patches [0, 1] (0 = clear).
+    cloud_scale_deg : float
+        Angular scale of the patches [°], in [2, 90].
+    cloud_brightness : float
+        Radiance of a cloud over that of the clear sky [unitless], >= 0.
+    cloud_sun_transmittance : float
+        Share of the direct sun that passes a cloud in front of it [0, 1].
+    cloud_seed : float
+        Seed of the patch pattern, >= 0 (its whole part is used).
+    """
+
+    occluder_count: float = 0.0
+    occluder_radius_min_deg: float = 3.0
+    occluder_radius_max_deg: float = 8.0
+    occluder_distance_m: float = 0.5
+    occluder_reflectance: float = 0.05
+    occluder_seed: float = 0.0
+    cloud_cover: float = 0.0
+    cloud_scale_deg: float = 20.0
+    cloud_brightness: float = 1.5
+    cloud_sun_transmittance: float = 0.2
+    cloud_seed: float = 0.0
+
+
+
 @dataclasses.dataclass(frozen=True)
-class World:
+class World(OccludersAndClouds):
     """One world (all units in the field names).
 
     Attributes
@@ -100,7 +152,19 @@ class World:
                   ("tilt_deg", 0 <= self.tilt_deg < 45, "in [0, 45)"),
                   ("wind_speed_m_s", self.wind_speed_m_s >= 0, ">= 0"),
                   ("exposure", 0 <= self.exposure <= 1, "in [0, 1] (0 = no sensor model)"),
-                  ("bit_depth", self.bit_depth in (0, 8, 10, 12, 14, 16), "one of 0 (off), 8, 10, 12, 14, 16")]
+                  ("bit_depth", self.bit_depth in (0, 8, 10, 12, 14, 16), "one of 0 (off), 8, 10, 12, 14, 16"),
+                  ("occluder_count", self.occluder_count in range(9), "a whole number in [0, 8]"),
+                  ("occluder_radius_min_deg", 0 < self.occluder_radius_min_deg <= self.occluder_radius_max_deg,
+                   "in (0, occluder_radius_max_deg]"),
+                  ("occluder_radius_max_deg", self.occluder_radius_max_deg <= 30, "<= 30"),
+                  ("occluder_distance_m", self.occluder_distance_m > 0, "> 0"),
+                  ("occluder_reflectance", 0 <= self.occluder_reflectance <= 1, "in [0, 1]"),
+                  ("occluder_seed", self.occluder_seed >= 0, ">= 0"),
+                  ("cloud_cover", 0 <= self.cloud_cover <= 1, "in [0, 1]"),
+                  ("cloud_scale_deg", 2 <= self.cloud_scale_deg <= 90, "in [2, 90]"),
+                  ("cloud_brightness", self.cloud_brightness >= 0, ">= 0"),
+                  ("cloud_sun_transmittance", 0 <= self.cloud_sun_transmittance <= 1, "in [0, 1]"),
+                  ("cloud_seed", self.cloud_seed >= 0, ">= 0")]
         for name, ok, rule in checks:
             if not ok:
                 raise ValueError(f"world field {name} must be {rule} (got {getattr(self, name)})")
@@ -140,6 +204,20 @@ class World:
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: float(x) for k, x in zip(names, v) if k in known})
 
+    def key(self) -> list:
+        """A JSON-able identity of the world for build and cache keys.
+
+        The values of :data:`BASE_WORLD_FIELDS` (rounded), then ``[name,
+        value]`` for each later field that differs from its default, so a world
+        that uses none of the later fields keeps the key it had before they
+        existed.
+        """
+        base = World()
+        out: list = [round(float(getattr(self, k)), 12) for k in BASE_WORLD_FIELDS]
+        out += [[k, round(float(getattr(self, k)), 12)] for k in WORLD_FIELDS
+                if k not in BASE_WORLD_FIELDS and getattr(self, k) != getattr(base, k)]
+        return out
+
     def to_dict(self) -> dict[str, float]:
         d = dataclasses.asdict(self)
         d.update(sigma_t_per_m=self.sigma_t_per_m, particle_fraction=self.particle_fraction)
@@ -147,7 +225,11 @@ class World:
 
 
 #: Stored world vector layout (libraries record it, so it may grow).
-WORLD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(World))
+_SHARED = tuple(f.name for f in dataclasses.fields(OccludersAndClouds))
+WORLD_FIELDS: tuple[str, ...] = (tuple(f.name for f in dataclasses.fields(World) if f.name not in _SHARED)
+                                 + _SHARED)
+#: The first layout (up to the sensor fields): :meth:`World.key` lists these by value alone.
+BASE_WORLD_FIELDS: tuple[str, ...] = WORLD_FIELDS[:WORLD_FIELDS.index("bit_depth") + 1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -251,5 +333,5 @@ def list_priors(path: str | Path | None = None) -> list[str]:
                                                           **table.get("site", {}).get(s, {})}]
 
 
-__all__ = ["World", "WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior", "sample_world",
+__all__ = ["World", "OccludersAndClouds", "WORLD_FIELDS", "BASE_WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior", "sample_world",
            "clip_rng", "list_priors", "PRIORS_FILE"]

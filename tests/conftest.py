@@ -1,6 +1,20 @@
-"""Test configuration: x64 for JAX, CPU only, quiet Mitsuba."""
+"""Test configuration: x64 for JAX, CPU only, quiet Mitsuba, and an opt-in test order.
 
+``--order`` checks that no test depends on another having run first:
+
+* ``file`` (default): files and tests in the order they are collected;
+* ``reverse``: files, classes and tests each in reverse order;
+* ``random:SEED``: files shuffled, then the classes inside each file, then
+  the tests inside each class (``random.Random(SEED)``, so a failing order
+  can be replayed). Tests of one file or class stay together, so module-
+  and class-scoped fixtures are still built once.
+"""
+
+import collections
 import os
+import random
+
+import pytest
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-19.so")
@@ -8,3 +22,60 @@ os.environ.setdefault("DRJIT_LIBLLVM_PATH", "/usr/lib/x86_64-linux-gnu/libLLVM-1
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--order", default="file", metavar="ORDER",
+                     help="Test order: file (default), reverse, or random:SEED (files, then classes, "
+                          "then tests shuffled with that integer seed).")
+
+
+def parse_order(value: str) -> tuple[str, int | None]:
+    """``(mode, seed)`` of an ``--order`` value; ``pytest.UsageError`` naming the fix otherwise."""
+    mode, _, seed = str(value).partition(":")
+    if mode in ("file", "reverse") and not seed:
+        return mode, None
+    if mode == "random":
+        try:
+            return mode, int(seed)
+        except ValueError:
+            pass
+    raise pytest.UsageError(f"--order {value!r}: use file, reverse or random:SEED (SEED an integer)")
+
+
+def ordered(items, mode: str, seed: int | None = None) -> list:
+    """``items`` in ``mode`` order, keeping each file's and each class's tests together."""
+    if mode == "file":
+        return list(items)
+    files: dict = collections.OrderedDict()
+    for item in items:
+        cls = getattr(item, "cls", None)
+        files.setdefault(item.path, collections.OrderedDict()).setdefault(cls, []).append(item)
+    rng = random.Random(seed)
+
+    def arrange(seq):
+        seq = list(seq)
+        if mode == "reverse":
+            seq.reverse()
+        else:
+            rng.shuffle(seq)
+        return seq
+
+    return [item for groups in arrange(files.values()) for group in arrange(groups.values())
+            for item in arrange(group)]
+
+
+_ORDER = pytest.StashKey[tuple]()
+
+
+def pytest_configure(config):
+    config.stash[_ORDER] = parse_order(config.getoption("order"))
+
+
+def pytest_report_header(config):
+    mode, seed = config.stash[_ORDER]
+    return f"test order: {mode}" + ("" if seed is None else f" (seed {seed})")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    items[:] = ordered(items, *config.stash[_ORDER])

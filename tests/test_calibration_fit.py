@@ -104,6 +104,29 @@ def test_shipped_correction_loads_and_applies():
     assert np.all(np.diff(out[:3]) > 0)        # monotone
 
 
+def test_shipped_correction_stores_the_contrast_that_water_auto_needs():
+    """--water auto picks the curve by the sequence's own DoLP contrast; the shipped file must carry it.
+
+    The medians are those of a re-fit from the file's own stored pairs, whose
+    curves must match the shipped ones (fitted elevations are stored to 1e-3°).
+    """
+    import json
+
+    from polargeo.calibration_fit import refit_from_provenance
+
+    corr = load_correction(SHIPPED_CORRECTION)
+    assert corr.waters_without_contrast() == []
+    refit = refit_from_provenance(json.loads(SHIPPED_CORRECTION.read_text()))
+    grid = np.linspace(5.0, 85.0, 81)
+    for w in [None, "clear", "coastal", "turbid"]:
+        assert np.max(np.abs(refit.curve(w)(grid) - corr.curve(w)(grid))) < 0.01
+    mc = corr.provenance["median_contrast"]
+    assert refit.provenance["median_contrast"] == pytest.approx(mc, abs=1e-6)
+    # More particles depolarize more: clear > coastal > turbid (the waters' albedo and σt, scenes/waters).
+    assert mc["clear"] > mc["coastal"] > mc["turbid"]
+    assert corr.nearest_water(np.full(8, mc["coastal"] + 0.01)) == "coastal"
+
+
 def test_lowo_refit_excludes_the_held_out_water():
     from inversion.mismatch import fit_mismatch_correction
 

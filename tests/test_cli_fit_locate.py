@@ -211,6 +211,10 @@ def test_fit_trains_a_correction_from_labelled_frames(env, tmp_path):
     x = np.array([20.0, 50.0])
     np.testing.assert_allclose(corr.apply(x)[0], x + 3.0 * np.cos(np.radians(x)) ** 2, atol=0.1)
     assert corr.provenance["renderer"] == ["analytic (test)"] and corr.provenance["n_pairs"] == {"synthetic": 8}
+    # The frame fit's DoLP contrast is stored per water (noise-free analytic frames: observed = model DoLP),
+    # so --water auto can choose among the curves this writes.
+    assert corr.provenance["median_contrast"]["synthetic"] == pytest.approx(1.0, abs=0.02)
+    assert corr.waters_without_contrast() == []
 
 
 def test_locate_on_a_sequence_never_imports_mitsuba(sequence, env):

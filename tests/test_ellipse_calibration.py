@@ -1,13 +1,16 @@
-"""The calibrated ellipse: serial-correlation inflation and the model-mismatch flag (inversion.ellipse_calibration)."""
+"""The calibrated ellipse (inversion.ellipse_calibration): serial correlation, floor, conformal radii, mismatch flag."""
 
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
+import pytest
 
-from inversion.ellipse_calibration import (MIN_EFFECTIVE_SAMPLES, MISMATCH_LAG1, calibrate_geolocation,
-                                           residual_lag1)
+from inversion.ellipse_calibration import (CALIBRATIONS, COVERAGE_LEVELS, DEFAULT_CALIBRATION_METHOD, FLOOR_GRID_KM,
+                                           MIN_EFFECTIVE_SAMPLES, MISMATCH_LAG1, EllipseCalibration, _jacobian,
+                                           calibrate_geolocation, choose_calibration, conformal_quantile,
+                                           coverage_radii, residual_lag1)
 from inversion.geolocation_result import Ellipse, Geolocation
 
 
@@ -61,3 +64,102 @@ def test_correlated_residuals_inflate_by_bartlett_and_flag():
 def test_large_scatter_is_flagged():
     c = calibrate_geolocation(_geo([1.0, -1.0] * 8, chi2=25.0))
     assert c.model_mismatch and "5.0x" in c.reasons[0]
+
+
+# ---------------------------------------------------------------- floor and per-level conformal radii
+
+def _population(n, rng, *, tail=0.0, bias_km=0.0):
+    """n solver results with random ellipses and the truth drawn around each, in (north, east) km.
+
+    Errors are N(0, C) (C the solver's ground covariance); with ``tail`` a
+    share of them is 4x wider, and ``bias_km`` adds an error of that size in a
+    random direction that no ellipse knows about (a model-mismatch floor).
+    """
+    geos, errs = [], []
+    for _ in range(n):
+        lat = float(rng.uniform(-60, 60))
+        a, b = rng.uniform(20, 200, 2)                                  # 1-σ axes [km]
+        t = rng.uniform(0, np.pi)
+        rot = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+        c_km = rot @ np.diag([a * a, b * b]) @ rot.T
+        j_inv = np.linalg.inv(_jacobian(lat))
+        g = dataclasses.replace(_geo([1.0, -1.0] * 8, cov=j_inv @ c_km @ j_inv.T), lat_deg=lat)
+        e = np.linalg.cholesky(c_km) @ rng.normal(size=2) * (4.0 if rng.uniform() < tail else 1.0)
+        phi = rng.uniform(0, 2 * np.pi)
+        errs.append(e + bias_km * rng.normal() * np.array([np.cos(phi), np.sin(phi)]))
+        geos.append(g)
+    return geos, np.array(errs)
+
+
+def _covered(geos, errs, cal):
+    r = np.array([coverage_radii(g, e, calibration=cal)[1:] for g, e in zip(geos, errs)])
+    return np.mean(r <= 1.0, axis=0)
+
+
+def test_conformal_quantile_is_the_finite_sample_order_statistic():
+    s = np.arange(1.0, 11.0)                        # n = 10: ⌈11·0.5⌉ = 6th smallest
+    assert conformal_quantile(s[::-1], 0.5) == 6.0
+    assert conformal_quantile(s, 0.95) == np.inf    # ⌈11·0.95⌉ = 11 > n: no finite radius
+    assert conformal_quantile(s, 0.0) == np.inf or conformal_quantile(s, 0.01) == 1.0
+
+
+def test_the_chosen_radii_reproduce_their_levels_on_the_development_data():
+    geos, errs = _population(40, np.random.default_rng(1), tail=0.2, bias_km=60.0)
+    cal = choose_calibration(geos, errs, method="test")
+    assert cal.n_dev == 40 and cal.floor_km in FLOOR_GRID_KM
+    c1, c2 = _covered(geos, errs, cal)
+    # Exactly ⌈(n+1)p⌉ / n of the development scores are at or below the radius of level p.
+    for c, p in zip((c1, c2), COVERAGE_LEVELS):
+        assert c == pytest.approx(np.ceil(41 * p) / 40)
+
+
+def test_a_gaussian_estimator_gets_nominal_radii_and_coverage_through_the_same_code():
+    rng = np.random.default_rng(2)
+    dev, dev_e = _population(1500, rng)
+    cal = choose_calibration(dev, dev_e, method="gauss")
+    # No floor to speak of (20-200 km axes), radii of a 2-D Gaussian √(−2 ln(1 − p)) = 1 and 2;
+    # binomial noise at n = 1500 is ~1 %.
+    assert cal.floor_km <= 16.0 and cal.scale == 1.0
+    assert cal.radius_1sigma == pytest.approx(1.0, abs=0.06) and cal.radius_2sigma == pytest.approx(2.0, abs=0.12)
+    test, test_e = _population(1500, rng)
+    c1, c2 = _covered(test, test_e, cal)
+    assert abs(c1 - COVERAGE_LEVELS[0]) < 0.05 and abs(c2 - COVERAGE_LEVELS[1]) < 0.04
+    # The reported ellipse is the region scored: a truth on the 1σ ellipse's boundary has radius r1 / r1 = 1.
+    g = test[0]
+    out = calibrate_geolocation(g, calibration=cal)
+    j = _jacobian(g.lat_deg)
+    c1_km = j @ out.cov_deg2 @ j.T
+    w, v = np.linalg.eigh(c1_km)
+    edge = v[:, 1] * np.sqrt(w[1])
+    assert coverage_radii(g, edge, calibration=cal)[1] == pytest.approx(1.0, rel=1e-6)
+    assert out.ellipse_2sigma.semi_major_km / out.ellipse.semi_major_km == pytest.approx(
+        cal.radius_2sigma / cal.radius_1sigma, rel=1e-6)
+
+
+def test_heavy_tails_need_both_levels_which_a_single_factor_cannot_meet():
+    rng = np.random.default_rng(3)
+    dev, dev_e = _population(400, rng, tail=0.25, bias_km=80.0)
+    test, test_e = _population(400, rng, tail=0.25, bias_km=80.0)
+    cal = choose_calibration(dev, dev_e, method="heavy")
+    c1, c2 = _covered(test, test_e, cal)
+    assert abs(c1 - COVERAGE_LEVELS[0]) < 0.06 and abs(c2 - COVERAGE_LEVELS[1]) < 0.05
+    # One factor k (radii k and 2k, no floor) set to cover 86.5 % at 2σ over-covers at 1σ.
+    d = np.array([coverage_radii(g, e, raw=True)[0] for g, e in zip(dev, dev_e)])
+    k = conformal_quantile(d, COVERAGE_LEVELS[1]) / 2.0
+    single = EllipseCalibration("k", floor_km=0.0, radius_1sigma=k, radius_2sigma=2 * k)
+    s1, _ = _covered(test, test_e, single)
+    assert s1 - COVERAGE_LEVELS[0] > 0.10
+
+
+def test_every_analytic_family_method_has_constants_and_others_fall_back_visibly():
+    g = _geo([1.0, -1.0] * 8)
+    assert {"robust", "analytic"} <= set(CALIBRATIONS)
+    for m, cal in CALIBRATIONS.items():
+        assert cal.method == m and cal.radius_2sigma > cal.radius_1sigma > 0 and cal.floor_km >= 0
+        assert set(cal.chosen_on) == {"dev_clear", "dev_coastal"}
+    default = calibrate_geolocation(g)
+    assert default.calibration_method == DEFAULT_CALIBRATION_METHOD
+    assert np.allclose(default.cov_deg2, calibrate_geolocation(g, method=DEFAULT_CALIBRATION_METHOD).cov_deg2)
+    other = calibrate_geolocation(g, method="fused")
+    assert other.calibration_method == DEFAULT_CALIBRATION_METHOD
+    assert calibrate_geolocation(g, method="analytic").calibration_method == "analytic"

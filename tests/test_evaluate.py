@@ -182,3 +182,53 @@ def test_a_bug_in_one_estimator_is_recorded_not_fatal(run, monkeypatch, tmp_path
     # Not cached: the stored estimates are still those of the real code.
     for f in kw["cache"].rglob("estimate_analytic.json"):
         assert "other code" not in f.read_text()
+
+
+@pytest.fixture(scope="module")
+def ohrid_library(tmp_path_factory):
+    """lake_ohrid frames on 10 July (before its same-site split, 28 July) and on 30 July (after), 16×16 analytic."""
+    from formats.library import LibraryChunk, write_library
+    from physics.fisheye import FisheyeCamera
+    from physics.single_scattering import single_scattering_stokes
+    from scenes.worlds import WORLD_FIELDS, World
+    from synth import aop3_from_stokes
+
+    rng = np.random.default_rng(1)
+    el = np.tile(np.arange(1.0, 75.0, 1.0), 2)
+    day = np.repeat([np.datetime64("2025-07-10T10:00"), np.datetime64("2025-07-30T10:00")], el.size // 2)
+    az, hd = rng.uniform(0, 360, el.size), rng.uniform(0, 360, el.size)
+    S = np.asarray(single_scattering_stokes(el, az - hd, FisheyeCamera.square(16), particle_fraction=0.99,
+                                            particle_g=0.92, particle_p_max=0.5))
+    n = el.size
+    meta = {"site_index": np.zeros(n), "utc_s": day.astype("datetime64[s]").astype(float), "lat": np.full(n, 41.1),
+            "lon": np.full(n, 20.8), "sun_elevation_deg": el, "sun_azimuth_deg": az, "heading_deg": hd,
+            "world_id": np.zeros(n), "clip_id": np.repeat([0, 1], n // 2)}
+    chunk = LibraryChunk(frames=aop3_from_stokes(S), meta=meta, sites=["lake_ohrid"],
+                         worlds=World().to_vector()[None], world_fields=list(WORLD_FIELDS))
+    return write_library(tmp_path_factory.mktemp("lib") / "ohrid.h5", chunk)
+
+
+def test_same_site_a_fine_tunes_on_the_sites_first_85_percent_only(ckpt, ohrid_library, tmp_path):
+    from formats.library import Library
+    from learned.checkpoint import read_meta
+    from polargeo.evaluate import same_site_split_date
+
+    assert same_site_split_date("lake_ohrid") == "2025-07-28"
+    path = evaluate("same-site", sites=["lake_ohrid"], days=1, config=CONFIG, estimators=["learned", "learned_curve"],
+                    checkpoint=ckpt, cache=tmp_path / "cache", out=tmp_path / "r", train_missing=True,
+                    libraries=[ohrid_library], train_steps=2, figures=False)
+    rep = read_report(path)
+    by = {r["estimator"]: r for r in rep["rows"]}
+    assert set(by) == {"learned", "learned_curve", "learned_a", "learned_curve_a"}
+    assert all(r["status"] == "ok" for r in rep["rows"])
+    assert any(f.startswith("(c) lake_ohrid excluded") for f in by["learned"]["flags"])
+    assert any(f.startswith("(a) fine-tuned on lake_ohrid's library days before 2025-07-28")
+               for f in by["learned_a"]["flags"])
+    assert (by["learned_a"]["lat_est"], by["learned_a"]["lon_est"]) != (by["learned"]["lat_est"], by["learned"]["lon_est"])
+    (final,) = (tmp_path / "cache" / "checkpoints").glob("same_site_lake_ohrid_85_*/final.safetensors")
+    meta = read_meta(final)
+    assert meta["provenance"]["init"] == str(ckpt) and "sigma_calibration" in meta
+    assert "lake_ohrid" not in checkpoint_excluded_sites(final)       # (a) saw the site
+    (subset,) = meta["provenance"]["data"]["libraries"]
+    days = np.unique(Library(subset).meta["utc_s"] // 86400).astype("int64").astype("datetime64[D]")
+    assert [str(d) for d in days] == ["2025-07-10"]                  # nothing from the test part

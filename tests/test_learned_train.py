@@ -16,6 +16,7 @@ import torch.multiprocessing as mp
 from learned.checkpoint import CheckpointError, read_meta
 from learned.data import SequenceDataset, collate
 from learned.train import TrainConfig, lr_at, run_training
+from test_learned_synth_source import library  # noqa: F401,E402  (the three-site analytic library fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = {"seq_len": 16, "image_size": 16, "cnn_channels": (8, 16), "d_model": 32, "n_layers": 1, "n_heads": 2}
@@ -132,3 +133,24 @@ def test_fine_tuning_refuses_a_clashing_model_option(tmp_path):
                      train_options=dict(steps=2, batch_size=1, warmup_steps=1, init=init, val_sequences=0))
     assert s["steps"] == 2 and s["resumed_from"] == 0
     assert read_meta(tmp_path / "ft" / "final")["provenance"]["init"] == init
+
+
+def test_the_ablation_table_trains_and_scores_every_switch(tmp_path, library):  # noqa: F811
+    from learned.ablation import ABLATIONS, run_ablation
+
+    lib = library
+    small = dict(cnn_channels=(8, 16), feature_dim=16, d_model=16, n_heads=2, curve_hidden=16, point_dim=16,
+                 point_heads=2, image_size=16)
+    rep = run_ablation(tmp_path / "abl", [lib], test_site="kona", variants=["full", "no_trajectory_dropout",
+                                                                            "samples_128"],
+                       model=small, steps=2, n_test=2, command="test")
+    assert [r["variant"] for r in rep["rows"]] == ["full", "no_trajectory_dropout", "samples_128"]
+    for r in rep["rows"]:
+        assert r["steps"] == 2 and r["n_test"] == 2 and r["median_head_km"] >= 0 and r["median_solver_km"] >= 0
+        cfg = read_meta(tmp_path / "abl" / r["variant"] / "final")
+        assert cfg["model_config"]["seq_len"] == (128 if r["variant"] == "samples_128" else 64)
+        assert cfg["train"]["config"]["trajectory_dropout"] == (0.0 if r["variant"] == "no_trajectory_dropout" else 0.5)
+        assert cfg["train"]["config"]["data"]["exclude_sites"] == ["kona"]
+    assert set(ABLATIONS) == {"full", "no_day_of_year", "relative_attention", "no_trajectory_dropout",
+                              "mlp_point_head", "no_encoder", "samples_128"}
+    assert "| samples_128 | 2 |" in (tmp_path / "abl" / "report.md").read_text()

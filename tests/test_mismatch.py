@@ -171,3 +171,29 @@ def test_unknown_water_name_is_an_error_not_the_pooled_curve():
 
     with pytest.raises(ValueError, match="no correction curve for water 'turbdi'"):
         identity_correction().apply(np.array([30.0]), water="turbdi")
+
+
+def test_auto_water_needs_the_stored_contrast_and_never_falls_back(tmp_path):
+    """``--water auto`` with a correction that stores no per-water DoLP contrast is refused (naming the
+    file and the fix) before any frame is fitted; with the contrast stored it picks a curve."""
+    from formats import InputError
+    from polargeo.locate import _load_correction
+
+    rng = np.random.default_rng(6)
+    et, ef, wa = synthetic_pairs(rng)
+    no_contrast = fit_mismatch_correction(et, ef, wa)
+    assert no_contrast.waters_without_contrast() == sorted(AMPLITUDE)
+    path = save_correction(no_contrast, tmp_path / "old.json")
+    with pytest.raises(InputError, match=r"old\.json.*--water auto.*retrain.*--water NAME") as err:
+        _load_correction(path, "auto")
+    assert "\n" not in str(err.value)
+    assert _load_correction(path, "coastal").per_water.keys() == no_contrast.per_water.keys()
+    with pytest.raises(ValueError, match="no correction curve for water 'sea'"):
+        _load_correction(path, "sea")                       # a typo fails before fitting too
+    level = {"clear": 0.57, "coastal": 0.40, "turbid": 0.20}
+    stored = fit_mismatch_correction(et, ef, wa, contrast=[level[w] for w in wa])
+    assert stored.waters_without_contrast() == []
+    assert _load_correction(save_correction(stored, tmp_path / "new.json"), "auto").nearest_water([0.22]) == "turbid"
+    with pytest.raises(InputError, match="no per-water curves"):
+        _load_correction(identity_correction(), "auto")
+

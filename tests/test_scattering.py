@@ -6,9 +6,8 @@ import jax
 import numpy as np
 import pytest
 
-from physics.scattering import (MAX_DEPOLARIZATION, fournier_forand,
-                                fournier_forand_backscatter_fraction, henyey_greenstein,
-                                particle_mueller, rayleigh_mueller, water_scattering_mueller)
+from physics.phase_functions import fournier_forand, fournier_forand_backscatter_fraction, henyey_greenstein
+from physics.scattering import MAX_DEPOLARIZATION, particle_mueller, rayleigh_mueller, water_scattering_mueller
 from physics.stokes import aop_deg, dolp
 
 RNG = np.random.default_rng(1974)

@@ -9,4 +9,7 @@ CORRECTION = typer.Option(None, "--correction",
 WATER_CURVE = typer.Option(None, "--water",
                            help="Use this water's curve of the correction; auto: the nearest in DoLP contrast.")
 
-__all__ = ["CORRECTION", "WATER_CURVE"]
+IMAGE_SIZE = typer.Option(64, "--size", help="Image size in pixels (square).")
+SPP = typer.Option(64, "--spp", help="Samples per pixel.")
+
+__all__ = ["CORRECTION", "IMAGE_SIZE", "SPP", "WATER_CURVE"]

@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from polargeo.commands._options import IMAGE_SIZE, SPP
 
 
 def demo(
@@ -16,8 +17,8 @@ def demo(
     water: Optional[str] = typer.Option(None, "--water",
                                         help="Water to render (default: the site's); never given to an estimator."),
     frames: int = typer.Option(64, "--frames", help="Frames over the daylight span."),
-    size: int = typer.Option(64, "--size", help="Image size [px]."),
-    spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
+    size: int = IMAGE_SIZE,
+    spp: int = SPP,
     method: Optional[str] = typer.Option(None, "--method", help="Estimators (as `locate --method`; default: all)."),
     checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Learned model (default: the shipped one)."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),

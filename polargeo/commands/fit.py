@@ -37,6 +37,7 @@ def fit(
     used, agreement, contrast, reason); frames without signal have used=false.
     """
     from formats.atomic import check_output_file
+    from polargeo.kernel_store import use_compilation_cache_folder
     from polargeo.locate import fit_frame_files, fit_sequence
 
     if out:
@@ -44,6 +45,7 @@ def fit(
     if train_correction:
         check_output_file(train_correction, "--train-correction")
     paths = [Path(s) for s in source]
+    use_compilation_cache_folder()      # traced kernels kept beside the JAX cache: a second call skips tracing
     if train_correction:
         _train(paths, train_correction, exclude_water, degree, fov, as_json)
         return

@@ -37,6 +37,7 @@ def build(
     clip_frames: int = typer.Option(6, "--clip-frames", help="Frames per clip (one heading and world each)."),
     seed: int = typer.Option(0, "--seed", help="Seed of days, headings, worlds and render noise."),
     sensor: bool = typer.Option(True, "--sensor/--no-sensor", help="Apply the world's sensor model."),
+    spectral: bool = typer.Option(False, "--spectral", help="Render the frames spectrally (QE-weighted)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Render a site's dawn-to-dusk clips over worlds drawn from its prior (resumable)."""
@@ -50,7 +51,7 @@ def build(
     if out is None:
         out_path.parent.mkdir(exist_ok=True)
     cfg = BuildConfig(size=size, spp=spp, max_depth=max_depth, frame_step_min=step, clip_frames=clip_frames,
-                      seed=seed, sensor=sensor)
+                      seed=seed, sensor=sensor, spectral=spectral)
     with _progress("clips") as bar:
         task = bar.add_task("", total=None)
 

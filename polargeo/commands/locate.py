@@ -40,6 +40,7 @@ def locate(
 ) -> None:
     """Estimate latitude and longitude from a day of polarization frames and their UTC times."""
     from formats.atomic import check_output_file
+    from polargeo.kernel_store import use_compilation_cache_folder
     from polargeo.locate import check_locate_options, locate_sequence, parse_methods, write_geojson
 
     # Every argument and the output path are checked before any file is read or fitted.
@@ -50,6 +51,7 @@ def locate(
     check_locate_options(sigma_floor_deg=sigma_floor, region=box)
     if out:
         check_output_file(out)
+    use_compilation_cache_folder()      # traced kernels kept beside the JAX cache: a second call skips tracing
     results = [locate_sequence(sequence, method=m, correction=correction, water=water,
                                bias_model=None if bias_model == "none" else bias_model, region=box,
                                sigma_floor_deg=sigma_floor, checkpoint=checkpoint) for m in methods]

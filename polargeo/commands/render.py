@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from polargeo.commands._options import IMAGE_SIZE, SPP
+
 
 def render(
     out: str = typer.Option(..., "--out", "-o",
@@ -25,8 +27,8 @@ def render(
     water: Optional[str] = typer.Option(None, "--water",
                                         help="clear, coastal, turbid or a water .toml (default: the "
                                              "site's water, else clear)."),
-    size: int = typer.Option(64, "--size", help="Image size in pixels (square)."),
-    spp: int = typer.Option(64, "--spp", help="Samples per pixel."),
+    size: int = IMAGE_SIZE,
+    spp: int = SPP,
     max_depth: int = typer.Option(64, "--max-depth", help="Path depth; 2 = single scattering."),
     sky: str = typer.Option("rayleigh", "--sky", help="rayleigh, uniform or none."),
     sky_ratio: float = typer.Option(0.1, "--sky-ratio",
@@ -38,6 +40,13 @@ def render(
     seed: int = typer.Option(0, "--seed", help="Sampler seed."),
     tilt: float = typer.Option(0.0, "--tilt", help="Nuisance: surface tilt [°, < 45]."),
     tilt_azimuth: float = typer.Option(0.0, "--tilt-azimuth", help="Azimuth the surface tilts toward [°]."),
+    occluders: int = typer.Option(0, "--occluders",
+                                  help="Dark objects (fish) in the field of view, 0-8 (their layout follows --seed)."),
+    cloud_cover: float = typer.Option(0.0, "--cloud-cover",
+                                      help="Share of the sky under patchy, unpolarized cloud [0, 1] (rayleigh sky)."),
+    spectral: bool = typer.Option(False, "--spectral",
+                                  help="Render spectrally (sun, sky, water absorption, the IMX250MZR's QE) "
+                                       "into the same QE-weighted monochrome Stokes frame."),
     preview: Optional[str] = typer.Option(None, "--preview", help="Also write an AoP/DoLP PNG."),
     resume: bool = typer.Option(True, "--resume/--no-resume",
                                 help="--sequence: keep frames already rendered."),
@@ -76,6 +85,19 @@ def render(
     common = dict(heading_deg=heading, water=water_name, size=size, spp=spp, max_depth=max_depth, sky=sky,
                   sky_ratio=sky_ratio, depth_m=depth, fov_deg=fov, ms_filter_px=ms_filter, seed=seed,
                   surface_tilt_deg=tilt, surface_tilt_azimuth_deg=tilt_azimuth)
+    if not 0 <= occluders <= 8:
+        raise ValueError(f"--occluders {occluders}: give 0 to 8 occluders")
+    if not 0.0 <= cloud_cover <= 1.0 or (cloud_cover > 0 and sky != "rayleigh"):
+        raise ValueError(f"--cloud-cover {cloud_cover}: give a share in [0, 1], with --sky rayleigh")
+    if occluders:
+        common.update(occluder_count=occluders, occluder_seed=seed)
+    if cloud_cover:
+        common.update(cloud_cover=cloud_cover, cloud_seed=seed)
+    if spectral:
+        from render.spectral import check_available
+
+        check_available()
+        common["spectral"] = True
     if sequence:
         if elevation is not None or utc is not None:
             raise ValueError("--sequence takes a place and a day (--site, or --lat/--lon with --day), "

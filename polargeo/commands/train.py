@@ -100,5 +100,49 @@ def train(
                    + (f" and {save_as}" if save_as else ""))
 
 
+def calibrate_sigma(
+    checkpoint: str = typer.Argument(..., help="Checkpoint (NAME.safetensors; its NAME.json gains the calibration)."),
+    library: List[str] = typer.Option([], "--library", help="Site library (default: those the checkpoint records)."),
+    sequences: int = typer.Option(96, "--sequences", "-n", help="Validation sequences spliced from its training sites."),
+    seed: int = typer.Option(31_000_031, "--seed", help="Seed of those sequences (no training stream uses it)."),
+    no_floor: bool = typer.Option(False, "--no-floor", help="Fit the scale alone (no σ floor)."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Fit and print; write nothing."),
+) -> None:
+    """Fit the learned σ's calibration σ' = √((a·σ)² + b²) on the checkpoint's training sites; store it in its JSON."""
+    from learned.calibration import calibrate_checkpoint
+
+    rec = calibrate_checkpoint(checkpoint, library or None, n=sequences, seed=seed, floor=not no_floor,
+                               command="polargeo " + " ".join(shlex.quote(a) for a in sys.argv[1:]), write=not dry_run)
+    b, a = rec["fit"]["before"], rec["fit"]["after"]
+    typer.echo(f"σ calibration: scale {rec['scale']:.3f}, floor {rec['floor_deg']:.3f}° from {rec['fit']['n_samples']} "
+               f"samples; RMS z {b['z_rms']:.2f} -> {a['z_rms']:.2f}, NLL {b['nll']:.3f} -> {a['nll']:.3f}"
+               + ("" if dry_run else f"; wrote it to {checkpoint}'s JSON"))
+
+
+def ablation(
+    out: str = typer.Option("out/ablation", "--out", "-o", help="Folder: one run per variant, report.json, report.md."),
+    library: List[str] = typer.Option(..., "--library", help="Site library (repeatable)."),
+    test_site: str = typer.Option("florida_keys", "--test-site", help="Excluded from training; scored on its frames."),
+    variants: Optional[List[str]] = typer.Option(None, "--variants", help="Subset (default: all; comma-separated)."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Steps per variant (default: the tiny table's)."),
+    d_model: Optional[int] = typer.Option(None, "--d-model", help="Scale the tiny model up."),
+    layers: Optional[int] = typer.Option(None, "--layers"),
+    n_test: int = typer.Option(8, "--test-sequences", help="Synthesized test sequences per variant."),
+) -> None:
+    """The ablation table (paper Fig. 8) at a tiny size: one model per switch, scored on a held-out site."""
+    from learned.ablation import run_ablation
+
+    names = [v.strip() for x in variants or () for v in x.split(",") if v.strip()] or None
+    model = {k: v for k, v in {"d_model": d_model, "n_layers": layers}.items() if v is not None}
+    rep = run_ablation(out, library, test_site=test_site, variants=names, model=model, steps=steps, n_test=n_test,
+                       command="polargeo " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
+    for r in rep["rows"]:
+        typer.echo(f"{r['variant']:22s} curve RMSE {r['median_curve_rmse_deg']:.2f}°  head {r['median_head_km']:.0f} km"
+                   f"  solver {r['median_solver_km']:.0f} km")
+    typer.echo(f"wrote {out}/report.json and report.md")
+
+
 def register(app: typer.Typer) -> None:
     app.command("train")(train)
+    app.command("ablation")(ablation)
+    app.command("calibrate-sigma")(calibrate_sigma)

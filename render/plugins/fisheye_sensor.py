@@ -39,6 +39,11 @@ image-frame ones per sample.
      - float
      - centre, width/2
      - optical centre (col, row) [px] and image-circle radius [px]
+   * - srf
+     - spectrum
+     - (none)
+     - spectral variants: the sensor's response; each path carries one
+       wavelength drawn in proportion to it
    * - film, sampler, medium
      - nested
      -
@@ -123,6 +128,11 @@ class FisheyeSensor(mi.Sensor):
     def sample_ray(self, time, sample1, sample2, sample3, active=True):
         d, inside = self.direction(sample2)
         wavelengths, weight = self.sample_wavelengths(dr.zeros(mi.SurfaceInteraction3f), sample1, active)
+        if mi.is_spectral:
+            # One wavelength per path (drawn ∝ the sensor response), copied to every channel: volpath
+            # samples free flights with one channel and weights the others by their transmittance
+            # ratio, which is heavy-tailed where water absorption spans three decades (400-800 nm).
+            wavelengths = type(wavelengths)(*([wavelengths[0]] * len(wavelengths)))
         ray = mi.Ray3f(mi.Point3f(0.0, 0.0, -self.depth), d, time, wavelengths)
         return ray, dr.select(inside, weight, 0.0)
 

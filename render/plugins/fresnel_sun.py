@@ -54,7 +54,11 @@ internal reflection beyond it); no shadow ray reaches it.
      - (0, 0, 1)
      - upward normal of the surface plane through the origin (world)
 
-All are traversable and opaque (new values need no recompilation).
+All are traversable and opaque (new values need no recompilation). In
+spectral variants two optional spectra (comma-separated values on
+400..800 nm, traversable) apply per wavelength: ``spectrum`` (relative
+irradiance, times ``irradiance``) and ``sigma_t_spectrum`` (the water's
+extinction [m⁻¹], used instead of ``sigma_t``).
 
 Example::
 
@@ -71,10 +75,14 @@ import drjit as dr
 import mitsuba as mi
 import numpy as np
 
+from render.plugins._plugin_base import eval_grid, grid_spectrum, opaque_parameters, scale_by_spectrum, unsampled_emitter
+
 #: Length of the tracked part of each sun shadow ray [m].
 SHADOW_EPSILON_M = 1.0e-4
 
 
+@unsampled_emitter
+@opaque_parameters("direction", "irradiance", "t_avg", "t_diff", "t_cross", "sigma_t", "normal")
 class FresnelSunEmitter(mi.Emitter):
     """Refracted, Fresnel-polarized, analytically attenuated sunlight (see the module docstring)."""
 
@@ -93,6 +101,10 @@ class FresnelSunEmitter(mi.Emitter):
         self.sigma_t = dr.opaque(mi.Float, float(props.get("sigma_t", 0.0)))
         nrm = props.get("normal", [0.0, 0.0, 1.0])
         self.normal = dr.opaque(mi.Vector3f, [float(nrm[0]), float(nrm[1]), float(nrm[2])])
+        # spectral variants: relative irradiance and the extinction per wavelength (replacing sigma_t)
+        self.spectrum = grid_spectrum(props, "spectrum")
+        self.sigma_t_spectrum = grid_spectrum(props, "sigma_t_spectrum")
+        self.extra_parameters = [n for n in ("spectrum", "sigma_t_spectrum") if getattr(self, n) is not None]
         self.m_flags = mi.EmitterFlags.DeltaDirection
 
     def fresnel_mueller_world(self) -> mi.Spectrum:
@@ -124,35 +136,17 @@ class FresnelSunEmitter(mi.Emitter):
         ds.delta = True
         ds.time = it.time
         ds.emitter = mi.EmitterPtr(self)
-        attenuation = dr.exp(-self.sigma_t * (slant - eps))
-        value = self.fresnel_mueller_world() * (self.irradiance * attenuation)
+        if self.sigma_t_spectrum is None:
+            attenuation = dr.exp(-self.sigma_t * (slant - eps))
+            value = self.fresnel_mueller_world() * (self.irradiance * attenuation)
+        else:
+            attenuation = dr.exp(-eval_grid(self.sigma_t_spectrum, it.wavelengths) * (slant - eps))
+            value = self.fresnel_mueller_world() * mi.Spectrum(attenuation * self.irradiance)
+        value = scale_by_spectrum(value, self.spectrum, it.wavelengths)
         return ds, dr.select(mi.Bool(active) & (slant > 0.0), value, mi.Spectrum(0.0))
-
-    def pdf_direction(self, it, ds, active=True):
-        return mi.Float(0.0)
-
-    def eval_direction(self, it, ds, active=True):
-        return mi.Spectrum(0.0)
 
     def eval(self, si, active=True):
         return mi.Spectrum(0.0)
-
-    def sample_wavelengths(self, si, sample, active=True):
-        return mi.Wavelength(), mi.Spectrum(1.0)
-
-    def bbox(self):
-        return mi.ScalarBoundingBox3f()
-
-    def traverse(self, callback):
-        for name in ("direction", "irradiance", "t_avg", "t_diff", "t_cross", "sigma_t", "normal"):
-            callback.put(name, getattr(self, name), mi.ParamFlags.NonDifferentiable)
-
-    def parameters_changed(self, keys=[]):
-        dr.make_opaque(self.direction, self.irradiance, self.t_avg, self.t_diff, self.t_cross,
-                       self.sigma_t, self.normal)
-
-    def to_string(self):
-        return "FresnelSunEmitter[]"
 
 
 mi.register_emitter("fresnel_sun", lambda props: FresnelSunEmitter(props))

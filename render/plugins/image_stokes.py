@@ -13,6 +13,11 @@ second, ``w × x``, maps to image +y, so AoP = ½·atan2(S2, S1) is measured
 from +x toward +y as displayed. (The built-in ``stokes`` integrator uses
 x = ray.d × camera-up instead, which is not the fisheye image frame.)
 
+In spectral variants each sample carries several wavelengths drawn in
+proportion to the sensor's spectral response (the fisheye sensor's
+``srf``); their mean Stokes vector is the sample's response-weighted value,
+so the output is a monochrome frame either way.
+
 Output: AOV channels ``S0, S1, S2, S3`` after the nested integrator's own
 channel (``Y`` in monochrome variants); :func:`stokes_from_film` extracts
 them as an ``[H, W, 4]`` array.
@@ -66,7 +71,12 @@ class ImageStokesIntegrator(mi.SamplingIntegrator):
         w = -ray.d
         to_image = mi.mueller.rotate_stokes_basis(w, mi.mueller.stokes_basis(w), sensor.image_x_axis(ray.d))
         # First column = Stokes vector for unpolarized emitters; [i][0][0]: row i, column 0, channel 0.
-        s = to_image @ mi.Vector4f(spec[0][0][0], spec[1][0][0], spec[2][0][0], spec[3][0][0])
+        if mi.is_spectral:   # wavelengths drawn ∝ the sensor's response: their mean is the weighted mean
+            col = [spec[i][0] for i in range(4)]
+            n = len(col[0])
+            s = to_image @ mi.Vector4f(*(sum(c[j] for j in range(n)) / n for c in col))
+        else:
+            s = to_image @ mi.Vector4f(spec[0][0][0], spec[1][0][0], spec[2][0][0], spec[3][0][0])
         aovs = [dr.select(active, s[i], 0.0) for i in range(4)]
         return dr.select(active, spec, 0.0), valid & active, aovs
 

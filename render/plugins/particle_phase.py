@@ -57,6 +57,7 @@ import drjit as dr
 import mitsuba as mi
 
 from render.plugins import _mueller
+from render.plugins._plugin_base import opaque_parameters
 from render.plugins.rayleigh_phase import sample_rayleigh_cos
 
 
@@ -76,6 +77,7 @@ def _check(name, value, lo, hi, lo_open=False, hi_open=False):
                          f"{')' if hi_open else ']'} (got {value})")
 
 
+@opaque_parameters("particle_fraction", "g", "p_max", "depolarization")
 class ParticlePolarizedPhase(mi.PhaseFunction):
     """Molecules + polarizing particles (see the module docstring)."""
 
@@ -116,16 +118,6 @@ class ParticlePolarizedPhase(mi.PhaseFunction):
 
     def eval_pdf(self, ctx, mei, wo, active=True):
         return self._matrix(mei, wo)
-
-    def traverse(self, callback):
-        for name in ("particle_fraction", "g", "p_max", "depolarization"):
-            callback.put(name, getattr(self, name), mi.ParamFlags.NonDifferentiable)
-
-    def parameters_changed(self, keys=[]):
-        dr.make_opaque(self.particle_fraction, self.g, self.p_max, self.depolarization)
-
-    def to_string(self):
-        return "ParticlePolarizedPhase[]"
 
 
 mi.register_phase("particle_pol", lambda props: ParticlePolarizedPhase(props))

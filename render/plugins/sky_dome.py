@@ -17,6 +17,11 @@ modelled). Seen from below, this light is refracted by the ``dielectric``
 water surface, which adds its Fresnel polarization: the underwater Snell's
 window shows the refracted sky pattern.
 
+With ``clouds`` on, patches of unpolarized cloud cover part of the dome
+(:mod:`render.clouds`): inside a patch the light is unpolarized and its
+radiance is the clear sky's times the cloud brightness; the clear pattern
+shows between patches.
+
 Used as an environment emitter reached only by BSDF sampling (give it
 ``sampling_weight`` 0, as the scene does); it has no direct-sampling
 strategy.
@@ -44,6 +49,17 @@ strategy.
      - float
      - 0
      - f, unpolarized share of the radiance [0, 1]; traversable
+   * - clouds
+     - bool
+     - false
+     - patchy cloud (:mod:`render.clouds`); traversable ``cloud_omega``,
+       ``cloud_phase``, ``cloud_kappa``, ``cloud_threshold``,
+       ``cloud_brightness`` set the pattern
+   * - spectrum
+     - string
+     - none
+     - relative spectral radiance on 400..800 nm, comma-separated values
+       (spectral variants), times ``radiance``; traversable
 
 Example::
 
@@ -62,6 +78,8 @@ from __future__ import annotations
 import drjit as dr
 import mitsuba as mi
 
+from render.plugins._plugin_base import eval_grid, grid_spectrum, opaque_parameters, scale_by_spectrum, unsampled_emitter
+
 
 def sky_stokes_basis(view: mi.Vector3f, to_sun: mi.Vector3f, radiance, dolp_max, overcast=0.0):
     """(S0, S1, S2) of the sky seen along ``view`` (upward), in Mitsuba's basis of k = −view."""
@@ -78,6 +96,20 @@ def sky_stokes_basis(view: mi.Vector3f, to_sun: mi.Vector3f, radiance, dolp_max,
     return radiance, radiance * p * c2p, radiance * p * s2p
 
 
+def cloud_opacity(view: mi.Vector3f, omega, phase, kappa, threshold, n_waves: int):
+    """o(v) of :class:`render.clouds.CloudField` (its drjit twin): the cloud opacity along ``view``."""
+    from render.clouds import EDGE_WIDTH
+
+    total = mi.Float(0.0)
+    for k in range(n_waves):
+        w = mi.Vector3f(*(dr.gather(mi.Float, omega, mi.UInt32(3 * k + j)) for j in range(3)))
+        total += dr.cos(kappa * dr.dot(w, view) + dr.gather(mi.Float, phase, mi.UInt32(k)))
+    f = dr.sqrt(2.0 / n_waves) * total
+    return dr.clip((f - threshold) / EDGE_WIDTH + 0.5, 0.0, 1.0)
+
+
+@unsampled_emitter
+@opaque_parameters("radiance", "sun", "dolp_max", "overcast")
 class RayleighSkyEmitter(mi.Emitter):
     """Uniform radiance, Rayleigh-polarized sky dome (see the module docstring)."""
 
@@ -94,42 +126,42 @@ class RayleighSkyEmitter(mi.Emitter):
         if not 0.0 <= f <= 1.0:
             raise ValueError(f"rayleigh_sky overcast must be in [0, 1] (got {f})")
         self.overcast = dr.opaque(mi.Float, f)
+        self.spectrum = grid_spectrum(props, "spectrum")
+        self.extra_parameters = []
+        self.clouds = bool(props.get("clouds", False))
+        if self.clouds:
+            from render.clouds import N_WAVES
+
+            self.n_waves = N_WAVES
+            self.cloud_omega = mi.Float([0.0, 0.0, 1.0] * N_WAVES)
+            self.cloud_phase = mi.Float([0.0] * N_WAVES)
+            self.cloud_kappa = dr.opaque(mi.Float, 1.0)
+            self.cloud_threshold = dr.opaque(mi.Float, 1.0e3)   # nowhere cloud
+            self.cloud_brightness = dr.opaque(mi.Float, 1.0)
+            self.extra_parameters = ["cloud_omega", "cloud_phase", "cloud_kappa", "cloud_threshold",
+                                     "cloud_brightness"]
+        if self.spectrum is not None:
+            self.extra_parameters.append("spectrum")
         self.m_flags = mi.EmitterFlags.Infinite | mi.EmitterFlags.SpatiallyVarying
 
     def eval(self, si, active=True):
         view = -si.wi                              # toward the sky; light propagates along si.wi
         s0, s1, s2 = sky_stokes_basis(view, self.sun, self.radiance, self.dolp_max, self.overcast)
+        if self.clouds:                            # cloud: unpolarized, `brightness` × the clear radiance
+            o = cloud_opacity(view, self.cloud_omega, self.cloud_phase, self.cloud_kappa, self.cloud_threshold,
+                              self.n_waves)
+            s0 = s0 * ((1.0 - o) + o * self.cloud_brightness)
+            s1, s2 = s1 * (1.0 - o), s2 * (1.0 - o)
         up = view.z > 0.0
         M = mi.Matrix4f(s0, 0, 0, 0,
                         s1, 0, 0, 0,
                         s2, 0, 0, 0,
                         0, 0, 0, 0)               # first column: the Stokes vector
-        return dr.select(mi.Bool(active) & up, mi.Spectrum(M), mi.Spectrum(0.0))
+        value = scale_by_spectrum(mi.Spectrum(M), self.spectrum, si.wavelengths)
+        return dr.select(mi.Bool(active) & up, value, mi.Spectrum(0.0))
 
     def sample_direction(self, it, sample, active=True):
         return dr.zeros(mi.DirectionSample3f), mi.Spectrum(0.0)
-
-    def pdf_direction(self, it, ds, active=True):
-        return mi.Float(0.0)
-
-    def eval_direction(self, it, ds, active=True):
-        return mi.Spectrum(0.0)
-
-    def sample_wavelengths(self, si, sample, active=True):
-        return mi.Wavelength(), mi.Spectrum(1.0)
-
-    def bbox(self):
-        return mi.ScalarBoundingBox3f()
-
-    def traverse(self, callback):
-        for name in ("radiance", "sun", "dolp_max", "overcast"):
-            callback.put(name, getattr(self, name), mi.ParamFlags.NonDifferentiable)
-
-    def parameters_changed(self, keys=[]):
-        dr.make_opaque(self.radiance, self.sun, self.dolp_max, self.overcast)
-
-    def to_string(self):
-        return "RayleighSkyEmitter[]"
 
 
 mi.register_emitter("rayleigh_sky", lambda props: RayleighSkyEmitter(props))
