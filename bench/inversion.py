@@ -243,10 +243,13 @@ def main(argv=None):
     if a.sequence:
         folder = Path(a.sequence)
     else:
-        frames, size = (8, 16) if a.smoke else (64, 64)
+        frames, size = (4, 16) if a.smoke else (64, 64)
         folder = synthetic_sequence(Path(a.work) / f"synthetic_{frames}x{size}", frames, size)
+    if a.smoke:     # the robust fit's and a fresh process's compilation alone take minutes on 2 cores
+        print(f"sequence fit and locate: skipped in --smoke (sequence written: {folder})")
+        return
     bench_sequence_fit(a.repeat, folder)
-    bench_locate(folder, "analytic" if a.smoke else "robust")
+    bench_locate(folder, "robust")
 
 
 if __name__ == "__main__":

@@ -290,11 +290,16 @@ def _check_extent(path: Path, frames) -> None:
 
 def merge_libraries(inputs: list[str | os.PathLike], out: str | os.PathLike,
                     attrs: dict[str, Any] | None = None, dtype: str | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> Path:
+                    progress: Callable[[int, int], None] | None = None,
+                    fill: dict[str, float] | None = None) -> Path:
     """Concatenate libraries into ``out`` (atomic), remapping sites and world ids.
 
     Streams frame blocks, so it scales to libraries larger than memory.
-    All inputs must share the frame size and the field of view.
+    All inputs must share the frame size and the field of view. The merged
+    world fields are the union of the inputs'; a library written before a
+    field existed gets ``fill[field]`` there (pass the world's defaults, e.g.
+    ``scenes.worlds.World``'s, so every merged world vector stays a valid
+    world), NaN for a field ``fill`` does not name.
     """
     import h5py
 
@@ -334,7 +339,7 @@ def merge_libraries(inputs: list[str | os.PathLike], out: str | os.PathLike,
                 meta["site_index"][start:start + n] = remap[lib.meta["site_index"]]
                 ids = lib.meta["world_id"]
                 meta["world_id"][start:start + n] = np.where(ids >= 0, ids + w_off, -1)
-                wv = np.full((len(lib.worlds), len(fields)), np.nan)
+                wv = np.tile(np.array([float((fill or {}).get(k, np.nan)) for k in fields]), (len(lib.worlds), 1))
                 for c, k in enumerate(lib.world_fields):
                     wv[:, fields.index(k)] = lib.worlds[:, c]
                 worlds.append(wv)

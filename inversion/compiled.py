@@ -18,9 +18,9 @@ This package does no file I/O: the store is installed by the application
 The key of a kernel is a hash of its name, its static configuration (the
 ``repr`` of hashable dataclasses and options), the argument signature (pytree
 structure, shapes, dtypes, weak types), the float64 flag, the versions of
-jax, jaxlib, equinox and optimistix, and the source of every module of
-:mod:`inversion` and :mod:`physics`: any code change makes new keys, never a
-stale program.
+jax, jaxlib, equinox and optimistix, and the source of every loaded module of
+:mod:`inversion` and :mod:`physics` (the code a kernel can trace): any change
+to it makes new keys, never a stale program.
 
 References
 ----------
@@ -34,6 +34,7 @@ import functools
 import hashlib
 import importlib.metadata
 import re
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -55,19 +56,30 @@ def get_store():
     return _STORE["store"]
 
 
-@functools.lru_cache(maxsize=1)
 def _code_version() -> str:
+    """Hash of the library versions and of the source of every loaded :mod:`inversion` / :mod:`physics` module."""
+    root = Path(__file__).resolve().parents[1]
+    paths = []
+    for module in list(sys.modules.values()):
+        f = getattr(module, "__file__", None)
+        if f and f.endswith(".py"):
+            p = Path(f).resolve()
+            if p.parent.name in ("inversion", "physics") and p.parent.parent == root:
+                paths.append(p)
+    return _hash_sources(tuple(sorted(set(paths))))
+
+
+@functools.lru_cache(maxsize=8)
+def _hash_sources(paths: tuple[Path, ...]) -> str:
     h = hashlib.sha256()
     for pkg in ("jax", "jaxlib", "equinox", "optimistix"):
         try:
             h.update(f"{pkg}={importlib.metadata.version(pkg)};".encode())
         except importlib.metadata.PackageNotFoundError:
             h.update(f"{pkg}=?;".encode())
-    root = Path(__file__).resolve().parents[1]
-    for sub in ("inversion", "physics"):
-        for path in sorted((root / sub).rglob("*.py")):
-            h.update(path.relative_to(root).as_posix().encode())
-            h.update(path.read_bytes())
+    for path in paths:
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
     return h.hexdigest()
 
 
@@ -129,7 +141,8 @@ def cached_call(name: str, static: Any, jitted: Callable, *args):
             exp = _export(jitted, args)
             try:
                 data = None if exp is None else bytes(exp.serialize())
-            except ImportError:        # jax.export serializes with the optional 'flatbuffers' package
+            except ImportError:        # jax.export serializes with the optional 'flatbuffers' package:
+                set_store(None)        # without it, plain jit calls from now on (no second tracing)
                 data = None
             if data is None:           # not exportable: a plain jit call, as without a store
                 return jitted(*args)

@@ -17,14 +17,14 @@ from jaxtyping import Array, Float
 
 from physics.validate import require_broadcastable, require_range
 
-__all__ = ["INV_4PI", "check_cos", "henyey_greenstein", "henyey_greenstein_unchecked", "fournier_forand",
+__all__ = ["INV_4PI", "henyey_greenstein", "henyey_greenstein_unchecked", "fournier_forand",
            "fournier_forand_backscatter_fraction"]
 
 #: 1/(4π) [sr⁻¹]: the isotropic phase function.
 INV_4PI = 1.0 / (4.0 * math.pi)
 
 
-def check_cos(cos_theta) -> None:
+def _check_cos(cos_theta) -> None:
     """Raise ``ValueError`` unless −1 ≤ cos Θ ≤ 1."""
     require_range("cos_theta", cos_theta, -1.0, 1.0)
 
@@ -45,7 +45,7 @@ def henyey_greenstein(cos_theta: ArrayLike, g: ArrayLike) -> Float[Array, "*batc
     Henyey, L. G. & Greenstein, J. L. (1941). Diffuse radiation in the
     galaxy. *Astrophysical Journal* 93, 70–83. doi:10.1086/144246
     """
-    check_cos(cos_theta)
+    _check_cos(cos_theta)
     require_range("g", g, -1.0, 1.0, lo_open=True, hi_open=True)
     require_broadcastable(cos_theta=cos_theta, g=g)
     return henyey_greenstein_unchecked(jnp.asarray(cos_theta), jnp.asarray(g))
@@ -106,7 +106,7 @@ def fournier_forand(cos_theta: ArrayLike, n_particle: ArrayLike = 1.10,
     oceanic light fields. *Applied Optics* 41(6), 1035–1050.
     doi:10.1364/AO.41.001035
     """
-    check_cos(cos_theta)
+    _check_cos(cos_theta)
     _check_ff(n_particle, junge_slope)
     require_broadcastable(cos_theta=cos_theta, n_particle=n_particle, junge_slope=junge_slope)
     return _fournier_forand(jnp.asarray(cos_theta), jnp.asarray(n_particle), jnp.asarray(junge_slope))

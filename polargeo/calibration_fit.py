@@ -108,19 +108,14 @@ def render_training_frames(folder, geometry, *, size: int = 64, spp: int = 64,
 
 
 def fit_training_frames(paths) -> dict[str, np.ndarray]:
-    """Analytic frame fit of rendered frames: true/fitted elevation, water, used, sigma, DoLP contrast ([N])."""
-    from polargeo.locate import fit_loaded_frames
-    from formats import read_frame
+    """Analytic frame fit of rendered frames: true/fitted elevation, water, used, sigma, DoLP contrast ([N]).
 
-    frames = [read_frame(p) for p in paths]
-    attrs = [f.attrs for f in frames]
-    fit = fit_loaded_frames([f.without_truth() for f in frames],   # the fit sees pixels only
-                            fov_deg=float(attrs[0].get("fov_deg", 185.0)))
-    used = ~np.asarray(fit.no_signal) & np.isfinite(fit.elevation_deg)
-    return {"true": np.array([float(a["sun_elevation_deg"]) for a in attrs]),
-            "fitted": np.asarray(fit.elevation_deg, float), "water": np.array([str(a["water"]) for a in attrs]),
-            "used": used, "sigma": np.asarray(fit.sigma_elevation_deg, float),
-            "contrast": np.asarray(fit.contrast, float)}
+    The same fit as ``polargeo fit --train-correction``
+    (:func:`polargeo.correction_training.training_pairs`).
+    """
+    from polargeo.correction_training import training_pairs
+
+    return training_pairs(paths)
 
 
 def fit_mitsuba_correction(out_path=None, waters: Sequence[str] | None = None, *, work_dir,

@@ -14,13 +14,16 @@ import numpy as np
 from polargeo.elevation_curve import _curve, _frame_times, fit_loaded_frames
 
 
-def mismatch_pairs(paths, *, fov_deg: float = 185.0):
-    """(true elevation, fitted elevation, water, renderers, contrast) of rendered frames, for training a correction.
+def training_pairs(paths, *, fov_deg: float | None = None) -> dict[str, np.ndarray]:
+    """Every rendered frame's (true, fitted) elevation pair, the one fit behind both training paths.
 
+    Returns arrays [N] ``true``, ``fitted`` (NaN without signal), ``water``,
+    ``used`` (the frame carried signal), ``sigma`` and ``contrast`` (the frame
+    fit's DoLP contrast), plus ``renderer`` (the sorted renderer names).
     Training, not estimation: the true elevation and the water come from the
     frames' header attributes (``sun_elevation_deg``, ``water``), written by
-    the renderer; the fit itself sees only the pixels. Frames without signal
-    are dropped.
+    the renderer; the fit itself sees only the pixels (``without_truth``).
+    ``fov_deg`` defaults to the first frame's header (185° if absent).
     """
     from formats import read_frame
 
@@ -29,14 +32,26 @@ def mismatch_pairs(paths, *, fov_deg: float = 185.0):
     if missing:
         raise ValueError(f"{missing[0]}: training frames need the renderer's 'sun_elevation_deg' and 'water' "
                          "header attributes")
-    # Read once; the fit sees only the pixels (without_truth), the labels come from the headers.
+    if fov_deg is None:
+        fov_deg = float(frames[0].attrs.get("fov_deg", 185.0)) if frames else 185.0
     fit = fit_loaded_frames([f.without_truth() for f in frames], fov_deg=fov_deg)
     curve = _curve(_frame_times(frames), fit, 0.0, None, None)
-    keep = curve.used
-    e_true = np.array([float(f.attrs["sun_elevation_deg"]) for f in frames])[keep]
-    water = np.array([str(f.attrs["water"]) for f in frames])[keep]
-    renderer = sorted({str(f.attrs.get("renderer", "unknown")) for f in frames})
-    return e_true, curve.elevation_deg[keep], water, renderer, curve.fit.contrast[keep]
+    return {"true": np.array([float(f.attrs["sun_elevation_deg"]) for f in frames]),
+            "fitted": np.asarray(curve.elevation_deg, float),
+            "water": np.array([str(f.attrs["water"]) for f in frames]),
+            "used": np.asarray(curve.used, bool), "sigma": np.asarray(fit.sigma_elevation_deg, float),
+            "contrast": np.asarray(fit.contrast, float),
+            "renderer": sorted({str(f.attrs.get("renderer", "unknown")) for f in frames})}
+
+
+def mismatch_pairs(paths, *, fov_deg: float = 185.0):
+    """(true elevation, fitted elevation, water, renderers, contrast) of the frames with signal.
+
+    :func:`training_pairs` with the frames without signal dropped.
+    """
+    p = training_pairs(paths, fov_deg=fov_deg)
+    u = p["used"]
+    return p["true"][u], p["fitted"][u], p["water"][u], p["renderer"], p["contrast"][u]
 
 
 def train_correction(paths, *, exclude_waters=(), degree: int = 4, fov_deg: float = 185.0, out=None):
@@ -57,4 +72,4 @@ def train_correction(paths, *, exclude_waters=(), degree: int = 4, fov_deg: floa
     return corr
 
 
-__all__ = ["mismatch_pairs", "train_correction"]
+__all__ = ["mismatch_pairs", "train_correction", "training_pairs"]

@@ -45,7 +45,9 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
     water : str, optional
         Use that water's curve of the correction (default: the pooled curve);
         ``'auto'``: the training water nearest in DoLP contrast to this
-        sequence's frames (measured, not told).
+        sequence's frames (measured, not told); a correction that stores
+        no contrast per water is refused (:class:`formats.InputError`), never
+        replaced by the pooled curve.
     bias_model : {None, 'cot'}
         Let the solver absorb a β·cot(e) elevation bias.
     region : (lat_min, lat_max, lon_min, lon_max), optional

@@ -32,7 +32,7 @@ from formats import InputError
 from formats.library import META_FIELDS, Library, LibraryChunk, LibraryError, merge_libraries, write_library
 from render.settings import FrameConfig
 from scenes import load_site
-from scenes.worlds import WORLD_FIELDS, OccludersAndClouds, World, clip_rng, load_prior
+from scenes.worlds import WORLD_FIELDS, OccludersAndClouds, World, clip_rng, load_prior, world_defaults
 
 __all__ = ["BuildConfig", "ClipSpec", "plan_clips", "build_library", "merge_parts", "parts_dir",
            "parse_shard", "render_clip", "render_world_frame", "rendered_world_fields", "unrendered_world_fields",
@@ -313,4 +313,4 @@ def merge_parts(parts, out: str | os.PathLike, config: BuildConfig | None = None
     if config is not None:
         attrs["build_config"] = json.dumps(dataclasses.asdict(config))
     attrs["created_utc"] = str(np.datetime64("now", "s")) + "Z"
-    return merge_libraries(files, out, attrs=attrs, progress=progress)
+    return merge_libraries(files, out, attrs=attrs, progress=progress, fill=world_defaults())

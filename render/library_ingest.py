@@ -18,7 +18,7 @@ import numpy as np
 from formats import InputError, read_frame, read_sequence
 from formats.library import META_FIELDS, Library, LibraryChunk, merge_libraries, write_library
 from physics.fisheye import FisheyeCamera
-from scenes.worlds import WORLD_FIELDS
+from scenes.worlds import WORLD_FIELDS, world_defaults
 
 __all__ = ["ingest_sequence"]
 
@@ -81,5 +81,6 @@ def ingest_sequence(seq: str | os.PathLike, library: str | os.PathLike, site: st
     else:
         with tempfile.TemporaryDirectory(dir=lib_path.parent) as tmp:
             part = write_library(Path(tmp) / "ingest.h5", chunk, attrs=attrs, fov_deg=fov)
-            merge_libraries([lib_path, part], lib_path, attrs={**existing.attrs_public(), **attrs})
+            merge_libraries([lib_path, part], lib_path, attrs={**existing.attrs_public(), **attrs},
+                            fill=world_defaults())
     return {"added": n, "site": name, "library": str(lib_path), "n_frames": Library(lib_path).n_frames}

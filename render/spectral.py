@@ -69,7 +69,7 @@ def _colour():
         import colour
     except ImportError:
         raise OSError("the spectral renderer needs colour-science; install it with "
-                      "`pip install colour-science==0.4.7` (the `spectral` extra)") from None
+                      "`pip install colour-science==0.4.7` (a core dependency of polargeo)") from None
     return colour
 
 

@@ -333,5 +333,16 @@ def list_priors(path: str | Path | None = None) -> list[str]:
                                                           **table.get("site", {}).get(s, {})}]
 
 
-__all__ = ["World", "OccludersAndClouds", "WORLD_FIELDS", "BASE_WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior", "sample_world",
+def world_defaults() -> dict[str, float]:
+    """Each world field's default (the value of a world that leaves it unset: new effects off).
+
+    What a library written before a field existed is merged with
+    (:func:`formats.library.merge_libraries`'s ``fill``), so every merged
+    world vector is a valid world.
+    """
+    w = World()
+    return {k: float(getattr(w, k)) for k in WORLD_FIELDS}
+
+
+__all__ = ["World", "OccludersAndClouds", "WORLD_FIELDS", "world_defaults", "BASE_WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior", "sample_world",
            "clip_rng", "list_priors", "PRIORS_FILE"]

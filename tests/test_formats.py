@@ -167,3 +167,29 @@ def _umask():
     m = os.umask(0)
     os.umask(m)
     return m
+
+
+def _library(path, fields, worlds, n=4):
+    from formats.library import LibraryChunk, write_library
+
+    rng = np.random.default_rng(0)
+    meta = {"site_index": np.zeros(n, int), "utc_s": 1.7e9 + np.arange(n) * 600.0, "lat": np.full(n, 19.6),
+            "lon": np.full(n, -156.0), "sun_elevation_deg": rng.uniform(1, 80, n),
+            "sun_azimuth_deg": rng.uniform(0, 360, n), "heading_deg": rng.uniform(0, 360, n),
+            "world_id": np.arange(n) % len(worlds), "clip_id": np.arange(n)}
+    chunk = LibraryChunk(frames=rng.uniform(-1, 1, (n, 3, 4, 4)).astype(np.float32), meta=meta, sites=["kona"],
+                         worlds=np.asarray(worlds, float), world_fields=list(fields))
+    return write_library(path, chunk)
+
+
+def test_merge_fills_world_fields_an_older_library_lacks(tmp_path):
+    from formats.library import Library, merge_libraries
+
+    old = _library(tmp_path / "old.h5", ["visibility_m", "g"], [[10.0, 0.9], [5.0, 0.8]])
+    new = _library(tmp_path / "new.h5", ["visibility_m", "g", "cloud_cover"], [[7.0, 0.85, 0.4]])
+    filled = Library(merge_libraries([old, new], tmp_path / "m.h5", fill={"cloud_cover": 0.0}))
+    assert filled.world_fields == ["visibility_m", "g", "cloud_cover"]
+    np.testing.assert_array_equal(filled.worlds, [[10.0, 0.9, 0.0], [5.0, 0.8, 0.0], [7.0, 0.85, 0.4]])
+    assert filled.world(int(filled.meta["world_id"][5])) == {"visibility_m": 7.0, "g": 0.85, "cloud_cover": 0.4}
+    bare = Library(merge_libraries([old, new], tmp_path / "n.h5"))      # no fill given: NaN, as before
+    assert np.isnan(bare.worlds[:2, 2]).all() and bare.worlds[2, 2] == 0.4

@@ -187,3 +187,40 @@ def test_bad_input_is_a_clear_error():
         fit_frames(S, CAM, np.ones((1, 32, 32), bool))
     with pytest.raises(ValueError, match="loss"):
         fit_frames(S, CAM, loss="tukey")
+
+
+def test_a_stored_kernel_gives_the_plain_jit_result_and_keys_follow_the_configuration():
+    """inversion/compiled.py: a kernel exported to a store and read back (as a fresh process would) returns
+    bit-for-bit what the plain jitted call returns; a different static configuration or shape is another key."""
+    import jax.numpy as jnp
+
+    from inversion import compiled
+    from inversion.frame_kernel import jitted_least_squares
+
+    class Store(dict):
+        def get(self, key):
+            return dict.get(self, key)
+
+        def put(self, key, data):
+            self[key] = data
+
+    solve = jitted_least_squares(lambda x, a: jnp.stack([x[0] ** 2 - a, x[0] * x[1] - 1.0]), 40)
+    args = (jnp.array([1.0, 1.0]), jnp.float32(2.0))
+    plain = solve(*args)
+    store = Store()
+    try:
+        compiled.set_store(store)
+        first = compiled.cached_call("test_lm", ("a",), solve, *args)
+        assert len(store) == 1
+        compiled.set_store(store)                   # forget the loaded programs: read back from the store
+        again = compiled.cached_call("test_lm", ("a",), solve, *args)
+        assert len(store) == 1
+    finally:
+        compiled.set_store(None)
+    for out in (first, again):
+        for x, y in zip(out, plain):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert float(plain[0][0]) == pytest.approx(np.sqrt(2.0), rel=1e-5)
+    k = compiled.kernel_key("test_lm", ("a",), args)
+    assert k != compiled.kernel_key("test_lm", ("b",), args)
+    assert k != compiled.kernel_key("test_lm", ("a",), (jnp.ones(3), jnp.float32(2.0)))

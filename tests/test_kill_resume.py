@@ -144,9 +144,9 @@ def test_kill_9_during_ingest_then_rerun_matches(tmp_path):
 @pytest.mark.slow
 def test_kill_9_during_render_sequence_then_rerun_matches(tmp_path):
     rng = np.random.default_rng(12)
-    args = ["render", "--sequence", "--lat", "20", "--lon", "-30", "--day", "2025-03-10", "--frames", "4",
+    args = ["render", "--sequence", "--lat", "20", "--lon", "-30", "--day", "2025-03-10", "--frames", "24",
             "--size", "16", "--spp", "4", "--max-depth", "2", "--json"]
-    seq = tmp_path / "S"
+    seq = tmp_path / "S"   # 24 frames: on a free machine 4 finished inside the kill's delay window
     ref = start([*args, "--out", tmp_path / "ref"])
     proc = start([*args, "--out", seq])
     kept = kill_at_random(proc, lambda: len(list(seq.glob("frames/*.exr"))), rng, at_least=(1, 2), max_delay_s=0.3)

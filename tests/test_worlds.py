@@ -87,3 +87,13 @@ def test_invalid_worlds_and_prior_files(tmp_path):
     bad.write_text("[default\n")
     with pytest.raises(InputError, match="invalid TOML"):
         load_prior("kona", bad)
+
+
+def test_world_defaults_are_a_world_with_the_new_effects_off():
+    """What an older library's missing world fields are merged with: a valid world, occluders and cloud off."""
+    from scenes.worlds import WORLD_FIELDS, World, world_defaults
+
+    d = world_defaults()
+    assert list(d) == list(WORLD_FIELDS)
+    assert d["occluder_count"] == 0.0 and d["cloud_cover"] == 0.0
+    assert World.from_vector(np.array([d[k] for k in WORLD_FIELDS])) == World()

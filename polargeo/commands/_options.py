@@ -7,7 +7,8 @@ import typer
 CORRECTION = typer.Option(None, "--correction",
                           help="Model-mismatch correction file (JSON written by polargeo fit --train-correction).")
 WATER_CURVE = typer.Option(None, "--water",
-                           help="Use this water's curve of the correction; auto: the nearest in DoLP contrast.")
+                           help="Use this water's curve of the correction; auto: the training water nearest in "
+                                "DoLP contrast (a correction that stores no contrast is refused).")
 
 IMAGE_SIZE = typer.Option(64, "--size", help="Image size in pixels (square).")
 SPP = typer.Option(64, "--spp", help="Samples per pixel.")
