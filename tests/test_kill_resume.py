@@ -39,7 +39,7 @@ KILL_CASES = {
         "ingest", "after 2-12 frames in its temporary folder, then 0-0.2 s",
         "the rerun removes the killed run's temporary folder; the sequence equals an uninterrupted run's"),
     "test_kill_9_during_library_build_then_rerun_matches": (
-        "library build", "after 1-4 clip parts, then 0-1 s",
+        "library build", "after 1-4 clip parts, then 0-0.5 s",
         "no library under the final name until complete; the rerun keeps the finished parts and renders the "
         "rest; every part and the merged HDF5 store (datasets, metadata, attributes but its creation time) "
         "are bit-identical to an uninterrupted build's; no temporary left"),
@@ -183,8 +183,9 @@ def h5_tree(path: Path, skip_attrs=("created_utc",)) -> dict:
     return out
 
 
-# One site, 16 px, 2 spp: ~12 clips of 2 frames (the first clip pays Mitsuba's start-up, later ones ~1 s each).
-LIBRARY_ARGS = ["library", "build", "--site", "kona", "--days", "2", "--size", "16", "--spp", "2", "--max-depth",
+# One site, 16 px, 2 spp: ~24 clips of 2 frames (the first clip pays Mitsuba's start-up, later ones ~1 s each
+# or less: with fewer, a free machine finished the build inside the kill's delay window).
+LIBRARY_ARGS = ["library", "build", "--site", "kona", "--days", "4", "--size", "16", "--spp", "2", "--max-depth",
                 "2", "--step-min", "60", "--clip-frames", "2", "--seed", "3", "--json"]
 
 
@@ -195,7 +196,7 @@ def test_kill_9_during_library_build_then_rerun_matches(tmp_path):
     parts = Path(str(out) + ".parts")
     ref = start([*LIBRARY_ARGS, "--out", tmp_path / "ref.h5"])
     proc = start([*LIBRARY_ARGS, "--out", out])
-    kill_at_random(proc, lambda: len(list(parts.glob("[!.]*.h5"))), rng, at_least=(1, 4), max_delay_s=1.0)
+    kill_at_random(proc, lambda: len(list(parts.glob("[!.]*.h5"))), rng, at_least=(1, 4), max_delay_s=0.5)
     assert not out.exists(), "nothing may appear under the final name before the build is complete"
     done = len(list(parts.glob("[!.]*.h5")))
     res = json.loads(run_ok([*LIBRARY_ARGS, "--out", out]).stdout.strip().splitlines()[-1])
