@@ -6,7 +6,7 @@ arrays, it hands back elevations and positions.
 
 from inversion.branch import fold_elevation, on_branch
 from inversion.curve_fusion import FusedCurve, fuse_elevation_curves
-from inversion.ellipse_calibration import (CALIBRATION_FACTOR, CalibratedEllipse, calibrate_geolocation,
+from inversion.ellipse_calibration import (CalibratedEllipse, calibrate_geolocation,
                                           residual_lag1)
 from inversion.frame_fit import FrameFit, fit_frames
 from inversion.geolocate import Ellipse, Geolocation, Mode, bias_shape_cot, crlb_latlon, geolocate, geolocate_batch
@@ -16,6 +16,6 @@ from inversion.mismatch import Curve, MismatchCorrection, fit_mismatch_correctio
 
 __all__ = ["FrameFit", "fit_frames", "Ellipse", "Geolocation", "Mode", "bias_shape_cot", "crlb_latlon",
            "geolocate", "geolocate_batch", "Curve", "MismatchCorrection", "fit_mismatch_correction",
-           "identity_correction", "fold_elevation", "on_branch", "CALIBRATION_FACTOR", "CalibratedEllipse",
+           "identity_correction", "fold_elevation", "on_branch", "CalibratedEllipse",
            "calibrate_geolocation", "residual_lag1", "FusedCurve", "fuse_elevation_curves", "SequenceFit",
            "fit_sequence_robust"]

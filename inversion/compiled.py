@@ -58,15 +58,22 @@ def get_store():
 
 def _code_version() -> str:
     """Hash of the library versions and of the source of every loaded :mod:`inversion` / :mod:`physics` module."""
+    # Called per kernel call: resolve the files only when the set of loaded modules changes.
+    names = tuple(sorted(k for k in list(sys.modules) if k.partition(".")[0] in ("inversion", "physics")))
+    return _hash_sources(_source_paths(names))
+
+
+@functools.lru_cache(maxsize=8)
+def _source_paths(names: tuple[str, ...]) -> tuple[Path, ...]:
     root = Path(__file__).resolve().parents[1]
-    paths = []
-    for module in list(sys.modules.values()):
-        f = getattr(module, "__file__", None)
+    paths = set()
+    for name in names:
+        f = getattr(sys.modules.get(name), "__file__", None)
         if f and f.endswith(".py"):
             p = Path(f).resolve()
             if p.parent.name in ("inversion", "physics") and p.parent.parent == root:
-                paths.append(p)
-    return _hash_sources(tuple(sorted(set(paths))))
+                paths.add(p)
+    return tuple(sorted(paths))
 
 
 @functools.lru_cache(maxsize=8)

@@ -77,7 +77,7 @@ import numpy as np
 
 from inversion.geolocation_result import Ellipse, Geolocation, _ellipses
 
-__all__ = ["CALIBRATIONS", "CALIBRATION_FACTOR", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MISMATCH_CHI2",
+__all__ = ["CALIBRATIONS", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MISMATCH_CHI2",
            "MISMATCH_LAG1", "CalibratedEllipse", "EllipseCalibration", "calibrate_geolocation", "choose_calibration",
            "conformal_quantile", "coverage_radii", "ground_covariance_km2", "local_north_east_km", "residual_lag1"]
 
@@ -132,8 +132,6 @@ CALIBRATIONS: dict[str, EllipseCalibration] = {
 }
 #: The method whose constants apply when none is named (``polargeo locate``'s default).
 DEFAULT_CALIBRATION_METHOD = "robust"
-#: The default method's 1σ axis factor k·r₁ (kept for callers of the former single global factor).
-CALIBRATION_FACTOR = CALIBRATIONS[DEFAULT_CALIBRATION_METHOD].scale * CALIBRATIONS[DEFAULT_CALIBRATION_METHOD].radius_1sigma
 _UNSET = object()
 
 

@@ -210,9 +210,7 @@ def calibrate_checkpoint(checkpoint, libraries: Sequence[str | Path] | None = No
                       "command": command}}
     if write:
         _, j, _ = _paths(checkpoint)
-        doc = json.loads(Path(j).read_text())
-        doc[KEY] = record
-        write_json(j, doc)
+        write_json(j, {**meta, KEY: record})      # meta: the JSON load_checkpoint just read
     return record
 
 

@@ -70,12 +70,6 @@ class LearnedEstimate:
     notes: tuple[str, ...]
     checkpoint: str
 
-    def curve_rows(self) -> list[dict[str, Any]]:
-        from physics.utc import format_utc
-
-        return [{"utc": format_utc(t), "frame": int(i), "elevation_deg": float(e), "sigma_deg": float(s)}
-                for t, i, e, s in zip(self.utc, self.frame_index, self.elevation_deg, self.sigma_deg)]
-
 
 def load_model(checkpoint=None) -> tuple[PolarTransformer, str]:
     """The model of ``checkpoint`` (default: the shipped one), in eval mode.

@@ -21,7 +21,7 @@ import numpy as np
 
 from physics import spa_tables
 from physics.time_scales import TT_MINUS_TAI_S, split_utc, tai_minus_utc_s, ut1_minus_utc_from_split
-from physics.utc import parse_utc
+from physics.utc import J2000_UTC, parse_utc
 from physics.validate import require_range
 
 __all__ = ["SunTermsGrid", "SunTimeTerms", "solar_declination_deg", "sun_time_terms"]
@@ -210,7 +210,7 @@ def _node_terms(nodes, step_s, dut1_s) -> SunTimeTerms:
     node_s = nodes * step_s
     nd = np.floor_divide(node_s, 86400.0).astype(np.int64)
     nf = (node_s - nd * 86400.0) / 86400.0
-    node_utc = np.datetime64("2000-01-01T12:00:00", "ns") + np.round(node_s * 1e9).astype(
+    node_utc = J2000_UTC + np.round(node_s * 1e9).astype(
         "timedelta64[ns]")
     if dut1_s is None:
         dut1 = ut1_minus_utc_from_split(nd, nf)

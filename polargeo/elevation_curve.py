@@ -179,7 +179,7 @@ def _curve(utc, fit, sigma_floor_deg, correction, water) -> ElevationCurve:
     used = ~fit.no_signal & np.isfinite(fit.elevation_deg)
     elev = np.where(used, fit.elevation_deg, np.nan)
     sigma = np.sqrt(np.nan_to_num(fit.sigma_elevation_deg, nan=0.0) ** 2 + float(sigma_floor_deg) ** 2)
-    corr = _load_correction(correction, water)
+    corr = correction                  # loaded and checked against ``water`` by the caller
     if corr is not None:
         if water == "auto":
             water = corr.nearest_water(fit.contrast[used])

@@ -32,13 +32,13 @@ References
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from formats import MissingFileError
+from polargeo.report import finite_or_none
 
 __all__ = ["ESTIMATORS", "Estimate", "EstimatorSpec", "available", "default_checkpoint", "run_estimator"]
 
@@ -128,14 +128,6 @@ def available(name: str, checkpoint: str | Path | None = None) -> str | None:
     return None
 
 
-def _finite(x) -> float | None:
-    try:
-        x = float(x)
-    except (TypeError, ValueError):
-        return None
-    return x if math.isfinite(x) else None
-
-
 def _estimate(r) -> Estimate:
     """A :class:`polargeo.locate.LocateResult` as the evaluation's row material."""
     geo, c = r.geolocation, r.curve
@@ -144,8 +136,8 @@ def _estimate(r) -> Estimate:
     crlb = None if r.head is not None else geo.crlb_ellipse
     used = np.asarray(c.used, bool)
     return Estimate(status="ok", lat=float(r.lat_deg), lon=float(r.lon_deg),
-                    crlb_ns_km=None if crlb is None else _finite(crlb.sigma_ns_km),
-                    crlb_ew_km=None if crlb is None else _finite(crlb.sigma_ew_km),
+                    crlb_ns_km=None if crlb is None else finite_or_none(crlb.sigma_ns_km),
+                    crlb_ew_km=None if crlb is None else finite_or_none(crlb.sigma_ew_km),
                     utc=np.asarray(c.utc, "datetime64[ns]"),
                     elevation_deg=np.where(used, np.asarray(c.elevation_deg, float), np.nan),
                     n_frames=int(c.utc.size), n_used=int(used.sum()), flags=tuple(flags))

@@ -35,7 +35,7 @@ from scenes import load_site
 from scenes.worlds import WORLD_FIELDS, OccludersAndClouds, World, clip_rng, load_prior, world_defaults
 
 __all__ = ["BuildConfig", "ClipSpec", "plan_clips", "build_library", "merge_parts", "parts_dir",
-           "parse_shard", "render_clip", "render_world_frame", "rendered_world_fields", "unrendered_world_fields",
+           "parse_shard", "render_clip", "render_world_frame", "unrendered_world_fields",
            "world_render_kwargs"]
 
 #: World field -> RenderRequest field. Fields whose request field does not exist are not rendered.
@@ -44,20 +44,12 @@ _RENDER_FIELDS = {"sky_ratio": "sky_ratio", "depth_m": "depth_m", "tilt_deg": "s
                   "overcast_fraction": "overcast_fraction", "sun_dimming": "sun_dimming",
                   "wind_speed_m_s": "wind_speed_m_s",
                   **{f.name: f.name for f in dataclasses.fields(OccludersAndClouds)}}
-_WATER_FIELDS = ("visibility_m", "albedo", "g", "p_max", "depolarization", "n_water")
-_SENSOR_FIELDS = ("full_well_e", "read_noise_e", "exposure", "bit_depth")
 
 
 def _request_fields() -> set[str]:
     from render.render_frame import RenderRequest
 
     return {f.name for f in dataclasses.fields(RenderRequest)}
-
-
-def rendered_world_fields() -> tuple[str, ...]:
-    """World fields the renderer (and sensor model) actually applies."""
-    have = _request_fields()
-    return _WATER_FIELDS + tuple(k for k, r in _RENDER_FIELDS.items() if r in have) + _SENSOR_FIELDS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -272,6 +264,7 @@ def build_library(sites: list[str], days: int, out: str | os.PathLike, config: B
     i, n = shard
     mine = [c for j, c in enumerate(all_clips) if j % n == i]
     rendered = skipped = 0
+    ready = set()                                # this shard's parts, checked or just written
     for j, spec in enumerate(mine):
         path = pdir / f"{spec.site}_{spec.clip_id:06d}.h5"
         key = spec.key(config)
@@ -283,10 +276,11 @@ def build_library(sites: list[str], days: int, out: str | os.PathLike, config: B
             rendered += 1
         else:
             skipped += 1
+        ready.add(path)
         if progress is not None:
             progress(spec.site, j + 1, len(mine), done)
     parts = [pdir / f"{c.site}_{c.clip_id:06d}.h5" for c in all_clips]
-    complete = all(_part_done(p, c.key(config)) for p, c in zip(parts, all_clips))
+    complete = all(p in ready or _part_done(p, c.key(config)) for p, c in zip(parts, all_clips))
     merged = None
     if (merge if merge is not None else n == 1) and complete:
         merged = merge_parts(parts, out, config)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formats import InputError, read_frame, read_sequence
+from formats import InputError, read_sequence
 from formats.library import META_FIELDS, Library, LibraryChunk, merge_libraries, write_library
 from physics.fisheye import FisheyeCamera
 from scenes.worlds import WORLD_FIELDS, world_defaults
@@ -60,7 +60,7 @@ def ingest_sequence(seq: str | os.PathLike, library: str | os.PathLike, site: st
                          f"re-ingest the raw frames with polargeo ingest --size {h}")
     frames = []
     for i in range(len(s)):
-        fr = read_frame(Path(s.root) / s.files[i])
+        fr = s.frame(i)
         frames.append(aop3_from_stokes(fr.stokes, fr.mask))
     t = np.asarray(s.utc, dtype="datetime64[ns]")
     with jax.enable_x64(True):

@@ -132,8 +132,6 @@ def _validate(req: RenderRequest):
         raise ValueError(f"wind_speed_m_s must be >= 0 (got {req.wind_speed_m_s})")
     if req.cloud_cover > 0 and req.sky != "rayleigh":
         raise ValueError(f"cloud_cover > 0 needs sky='rayleigh' (got sky={req.sky!r})")
-    request_occluders(req, 0)      # validates the occluder fields
-    request_clouds(req)            # and the cloud fields
     return water
 
 

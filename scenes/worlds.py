@@ -321,11 +321,6 @@ def clip_rng(seed: int, site: str, clip: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(site.encode()), int(clip)])
 
 
-def sample_world(site: str, rng: np.random.Generator, path: str | Path | None = None) -> World:
-    """Draw one world from ``site``'s prior."""
-    return load_prior(site, path).sample(rng)
-
-
 def list_priors(path: str | Path | None = None) -> list[str]:
     """Sites that have a prior (every site of ``sites.toml`` given the ``[default]`` table)."""
     table = read_toml(Path(path) if path is not None else PRIORS_FILE, "world priors file")
@@ -344,5 +339,5 @@ def world_defaults() -> dict[str, float]:
     return {k: float(getattr(w, k)) for k in WORLD_FIELDS}
 
 
-__all__ = ["World", "OccludersAndClouds", "WORLD_FIELDS", "world_defaults", "BASE_WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior", "sample_world",
+__all__ = ["World", "OccludersAndClouds", "WORLD_FIELDS", "world_defaults", "BASE_WORLD_FIELDS", "WorldPrior", "Distribution", "load_prior",
            "clip_rng", "list_priors", "PRIORS_FILE"]

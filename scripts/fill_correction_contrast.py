@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
-from formats import write_text  # noqa: E402
+from formats import write_json  # noqa: E402
 from inversion.mismatch import MismatchCorrection  # noqa: E402
 from polargeo.calibration_fit import refit_from_provenance  # noqa: E402
 
@@ -47,7 +47,7 @@ def main(path: str) -> int:
     data["provenance"]["median_contrast_source"] = (
         "scripts/fill_correction_contrast.py: re-fit from provenance.pairs; curves agree to "
         f"{worst:.1e}°")
-    write_text(path, json.dumps(data, indent=1) + "\n")
+    write_json(path, data)
     print(f"{path}: median contrast {data['provenance']['median_contrast']} (curves agree to {worst:.1e}°)")
     return 0
 

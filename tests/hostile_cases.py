@@ -69,7 +69,7 @@ def raw_day(folder: Path, n_frames=3, csv_text=None, bom=False) -> Path:
     """Raw 12-bit IMX250MZR mosaics of a polarized disc + a 'file,utc' CSV."""
     from PIL import Image
 
-    from test_cli_ingest import mosaic         # the same 12-bit disc mosaic the ingest CLI tests use
+    from raw_mosaics import mosaic             # the same 12-bit disc mosaic the ingest CLI tests use
 
     folder.mkdir(parents=True, exist_ok=True)
     lines = ["file,utc"]

@@ -10,7 +10,7 @@ import numpy as np
 from camera import FisheyeCalibration
 from physics.stokes import IMX250MZR_LAYOUT, analyzers_from_stokes
 
-__all__ = ["mosaic_from_stokes", "disc_stokes", "to_counts", "save", "interior", "circ_diff", "CAL"]
+__all__ = ["mosaic", "mosaic_from_stokes", "disc_stokes", "to_counts", "save", "interior", "circ_diff", "CAL"]
 
 def mosaic_from_stokes(S, layout=IMX250MZR_LAYOUT):
     """Raw mosaic in which pixel (r, c) reads its own analyzer of the Stokes image S [H, W, ≥3]."""
@@ -66,3 +66,18 @@ def circ_diff(a, b):
 
 
 CAL = FisheyeCalibration(cx=80.3, cy=63.6, radius_px=56.0, width=160, height=128)
+
+
+def mosaic(h=128, w=160, aop=25.0, lit=True):
+    """12-bit IMX250MZR mosaic of a polarized disc (DoLP 0.4) on a dark border."""
+    yy, xx = np.mgrid[0:h, 0:w]
+    inside = (np.hypot(xx - w / 2 + 0.3, yy - h / 2 + 0.6) <= 0.42 * w) & lit
+    a = np.radians(aop)
+    S = np.zeros((h, w, 3))
+    S[inside] = [1.0, 0.4 * np.cos(2 * a), 0.4 * np.sin(2 * a)]
+    chans = dict(zip((0, 45, 90, 135), (np.asarray(x) for x in analyzers_from_stokes(S))))
+    raw = np.empty((h, w))
+    for r in range(2):
+        for c in range(2):
+            raw[r::2, c::2] = chans[IMX250MZR_LAYOUT[r][c]][r::2, c::2]
+    return np.round(raw * 3000 + 40).astype(np.uint16)

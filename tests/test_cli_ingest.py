@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from physics.stokes import IMX250MZR_LAYOUT, analyzers_from_stokes
+from raw_mosaics import mosaic
 
 EXE = Path(sys.executable).with_name("polargeo")
 
@@ -20,21 +20,6 @@ def run(*args):
     env.pop("POLARGEO_DEBUG", None)
     return subprocess.run([str(EXE), "ingest", *map(str, args)], capture_output=True, text=True, timeout=300,
                           env=env)
-
-
-def mosaic(h=128, w=160, aop=25.0, lit=True):
-    """12-bit IMX250MZR mosaic of a polarized disc (DoLP 0.4) on a dark border."""
-    yy, xx = np.mgrid[0:h, 0:w]
-    inside = (np.hypot(xx - w / 2 + 0.3, yy - h / 2 + 0.6) <= 0.42 * w) & lit
-    a = np.radians(aop)
-    S = np.zeros((h, w, 3))
-    S[inside] = [1.0, 0.4 * np.cos(2 * a), 0.4 * np.sin(2 * a)]
-    chans = dict(zip((0, 45, 90, 135), (np.asarray(x) for x in analyzers_from_stokes(S))))
-    raw = np.empty((h, w))
-    for r in range(2):
-        for c in range(2):
-            raw[r::2, c::2] = chans[IMX250MZR_LAYOUT[r][c]][r::2, c::2]
-    return np.round(raw * 3000 + 40).astype(np.uint16)
 
 
 @pytest.fixture

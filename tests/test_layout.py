@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import os
 import sys
 from pathlib import Path
@@ -110,8 +111,10 @@ def imports_of(rel: str, source: str | None = None) -> list[Import]:
     return out
 
 
-def project_imports(packages=LAYERS) -> list[Import]:
-    return [imp for rel in python_files(packages) for imp in imports_of(rel)]
+@functools.cache
+def project_imports(packages=LAYERS) -> tuple[Import, ...]:
+    """Every import of the project (parsed once per session: five tests read it)."""
+    return tuple(imp for rel in python_files(packages) for imp in imports_of(rel))
 
 
 def arrows_against_the_drawing(imports) -> list[str]:
