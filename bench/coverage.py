@@ -15,23 +15,31 @@ comes from the case list below.
 
 Held-out discipline: the calibration of :mod:`inversion.ellipse_calibration`
 (model-mismatch floor and the radii labelled 1σ and 2σ, per method) is
-chosen on the DEVELOPMENT worlds only (``choose``); the report gives the
-coverage on the other worlds, which never influenced it.
+chosen on the DEVELOPMENT worlds only (``choose``, which fits only those);
+the report gives the coverage on the other worlds, which never influenced it.
+Each world's days come from a numbered draw (:data:`DEV_DRAW`,
+:data:`HELD_OUT_DRAW`, recorded in the report): a held-out draw whose
+coverage has been looked at is spent, and the next report draws afresh.
 
 Usage::
 
     nice python bench/coverage.py run CACHE_DIR      # render missing, fit (resumable), then report
-    nice python bench/coverage.py fit CACHE_DIR      # render missing and fit only
-    nice python bench/coverage.py choose CACHE_DIR   # print the calibration the dev worlds call for
+    nice python bench/coverage.py render CACHE_DIR   # render missing only (no fit)
+    nice python bench/coverage.py fit CACHE_DIR [dev|held-out] [--method=M]   # render missing, fit only
+    nice python bench/coverage.py choose CACHE_DIR   # fit the dev worlds, print the calibration they call for
     python bench/coverage.py --smoke                 # synthetic curves, no render, no report
 
-Fits are cached per (method, sequence) as ``CACHE_DIR/fits/METHOD/NAME.json``
-(written atomically, so a killed run resumes where it stopped). Writes
-``results/coverage/report.json`` (rows, aggregates, git commit, command).
+Fits are cached per (code, method, sequence) as
+``CACHE_DIR/fits/CODE/METHOD/NAME.json``, CODE a hash of the sources the fit
+runs (:func:`fit_code_id`), so a change to the estimator never reuses an old
+fit; each is written atomically, so a killed run resumes where it stopped.
+Writes ``results/coverage/report.json`` (rows, aggregates, draws, code id, git
+commit, command).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -54,29 +62,57 @@ WORLDS = {
     "deep_coastal": dict(water="coastal", depth_m=4.0, max_depth=3),
 }
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
-N_DEV = 16          # sequences per development world
+N_DEV = 32          # sequences per development world (2 x 32 = 64: the 39 % radius of 32 days is ±9 points)
 N_TEST = 25         # sequences per reported world (4 x 25 = 100)
+#: Draw ids: world w_i of draw d takes its days from default_rng(1000·d + w_i) (and names them
+#: ``WORLD_dD_K`` for d > 1). Draw 1 of the held-out worlds was reported before: spent.
+DEV_DRAW = 1
+HELD_OUT_DRAW = 2
+#: Packages whose sources a fit runs (hashed into the fit cache's key); the calibration is applied after.
+FIT_CODE = ("formats", "inversion", "physics", "polargeo")
+FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py",)
 #: The analytic-family methods a user can pick (each goes through the shared solver).
 METHODS = ("robust", "analytic")
 
 
-def _cases(per_world: int | None = None):
-    """Deterministic (name, world, lat, lon, day) per world: seeded, places spread over the globe."""
+def _is_dev(world: str) -> bool:
+    return world.startswith("dev_")
+
+
+def _cases(per_world: int | None = None, *, dev_draw: int = DEV_DRAW, held_out_draw: int = HELD_OUT_DRAW):
+    """Deterministic (name, world, lat, lon, day, render seed) per world: seeded, places spread over the globe.
+
+    A world's k-th case depends only on its draw, world index and k, so a
+    larger N keeps the first cases and a new draw shares none of them.
+    """
     out = []
     for w_i, world in enumerate(WORLDS):
-        n = per_world or (N_DEV if world.startswith("dev_") else N_TEST)
-        rng = np.random.default_rng(1000 + w_i)
+        n = per_world or (N_DEV if _is_dev(world) else N_TEST)
+        draw = dev_draw if _is_dev(world) else held_out_draw
+        rng = np.random.default_rng(1000 * draw + w_i)
+        tag = "" if draw == 1 else f"d{draw}_"
         for k in range(n):
             lat = float(np.round(rng.uniform(-55, 60), 2))
             lon = float(np.round(rng.uniform(-180, 180), 2))
             doy = int(rng.integers(1, 365))
             day = str(np.datetime64("2025-01-01") + np.timedelta64(doy - 1, "D"))
-            out.append((f"{world}_{k:03d}", world, lat, lon, day))
+            out.append((f"{world}_{tag}{k:03d}", world, lat, lon, day, (1000 * draw + w_i) * 1000 + k))
     return out
 
 
-def _fit_path(cache: Path, method: str, name: str) -> Path:
-    return cache / "fits" / method / f"{name}.json"
+def fit_code_id() -> str:
+    """Hash of the sources (and data) under :data:`FIT_CODE` [16 hex digits]: the fit cache's key."""
+    h = hashlib.sha256()
+    for pkg in FIT_CODE:
+        for p in sorted((ROOT / pkg).rglob("*")):
+            rel = p.relative_to(ROOT).as_posix()
+            if p.is_file() and "__pycache__" not in p.parts and rel not in FIT_CODE_EXCLUDE:
+                h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def _fit_path(cache: Path, code: str, method: str, name: str) -> Path:
+    return cache / "fits" / code / method / f"{name}.json"
 
 
 def _geo_record(geo) -> dict:
@@ -111,9 +147,10 @@ def render_missing(cache: Path, cases) -> None:
         return
     from render import render_sequence
 
-    for i, (name, world, lat, lon, day) in missing:
-        render_sequence(cache / "seq" / name, lat=lat, lon=lon, day=day, seed=i, **dict(RENDER, **WORLDS[world]))
-        print(f"rendered {name}", flush=True)
+    t0 = time.perf_counter()
+    for j, (_i, (name, world, lat, lon, day, seed)) in enumerate(missing):
+        render_sequence(cache / "seq" / name, lat=lat, lon=lon, day=day, seed=seed, **dict(RENDER, **WORLDS[world]))
+        print(f"rendered {name} ({j + 1}/{len(missing)}, {time.perf_counter() - t0:.0f} s)", flush=True)
 
 
 def fit_all(cache: Path, cases, methods=METHODS, *, progress: bool = True) -> dict[str, dict[str, dict]]:
@@ -122,13 +159,14 @@ def fit_all(cache: Path, cases, methods=METHODS, *, progress: bool = True) -> di
     from polargeo.locate import locate_sequence
     from polargeo.report import rich_progress
 
+    code = fit_code_id()
     out: dict[str, dict[str, dict]] = {m: {} for m in methods}
     bar, tick = rich_progress("locate", disable=not progress, stderr=True)
     with bar:
         for m in methods:
-            (cache / "fits" / m).mkdir(parents=True, exist_ok=True)
+            (cache / "fits" / code / m).mkdir(parents=True, exist_ok=True)
             for i, (name, *_rest) in enumerate(cases):
-                path = _fit_path(cache, m, name)
+                path = _fit_path(cache, code, m, name)
                 if not path.is_file():
                     t0 = time.perf_counter()
                     try:
@@ -138,6 +176,7 @@ def fit_all(cache: Path, cases, methods=METHODS, *, progress: bool = True) -> di
                     except ValueError as exc:          # too few usable frames: counted as unsolved
                         rec = {"name": name, "method": m, "solved": False, "error": str(exc).splitlines()[0]}
                     rec["seconds"] = round(time.perf_counter() - t0, 2)
+                    rec["code"] = code
                     write_json(path, rec)
                 out[m][name] = json.loads(path.read_text())
                 tick(m, i, len(cases))
@@ -153,7 +192,7 @@ def _smoke_fits(cases) -> dict[str, dict[str, dict]]:
     from physics.utc import parse_utc
 
     recs = {}
-    for k, (name, world, lat, lon, day) in enumerate(cases):
+    for k, (name, world, lat, lon, day, _seed) in enumerate(cases):
         utc = parse_utc([f"{day}T{h:02d}:00:00Z" for h in range(0, 24)])
         with jax.enable_x64(True):
             el = np.asarray(sun_position(utc, lat, lon)[0])
@@ -171,7 +210,7 @@ def score(cases, fits: dict[str, dict[str, dict]]) -> dict[str, list[dict]]:
     out = {}
     for m, recs in fits.items():
         rows = []
-        for name, world, lat, lon, day in cases:
+        for name, world, lat, lon, day, _seed in cases:
             r = recs.get(name)
             if r is None:
                 continue
@@ -187,7 +226,7 @@ def score(cases, fits: dict[str, dict[str, dict]]) -> dict[str, list[dict]]:
 
 
 def _dev(rows):
-    return [r for r in rows if r["world"].startswith("dev_") and r["solved"]]
+    return [r for r in rows if _is_dev(r["world"]) and r["solved"]]
 
 
 def choose(scored: dict[str, list[dict]]) -> dict:
@@ -234,7 +273,7 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
 
     methods = {}
     for m, rows in scored.items():
-        test = [r for r in rows if not r["world"].startswith("dev_")]
+        test = [r for r in rows if not _is_dev(r["world"])]
         per_world = {w: {k: _agg([r for r in rows if r["world"] == w], m, k) for k in ("calibrated", "uncalibrated")}
                      for w in WORLDS}
         rows_out = []
@@ -260,8 +299,12 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     except OSError:
         commit = None
-    return {"command": command, "git_commit": commit, "render": RENDER, "worlds": WORLDS,
-            "development_worlds": [w for w in WORLDS if w.startswith("dev_")], "methods": methods}
+    return {"command": command, "git_commit": commit, "fit_code": fit_code_id(), "render": RENDER, "worlds": WORLDS,
+            "development_worlds": [w for w in WORLDS if _is_dev(w)],
+            "draws": {"development": DEV_DRAW, "held_out": HELD_OUT_DRAW,
+                      "rule": "world w_i of draw d: numpy default_rng(1000*d + w_i); render seed (1000*d + w_i)*1000 + k"},
+            "n_days": {w: sum(r["world"] == w for r in next(iter(scored.values()), [])) for w in WORLDS},
+            "methods": methods}
 
 
 def _summary(rep: dict) -> dict:
@@ -271,15 +314,30 @@ def _summary(rep: dict) -> dict:
 
 def main(argv: list[str]) -> int:
     smoke = "--smoke" in argv
-    args = [a for a in argv if a != "--smoke"]
+    # --method=NAME fits one method only (two processes can share the work); choose/run need all.
+    only = [a.split("=", 1)[1] for a in argv if a.startswith("--method=")]
+    args = [a for a in argv if a != "--smoke" and not a.startswith("--method=")]
     mode = args[0] if args else "run"
     cache = Path(args[1]) if len(args) > 1 else ROOT / "out" / "coverage"
+    part = args[2] if len(args) > 2 else "all"
+    if mode not in ("run", "render", "fit", "choose") or part not in ("all", "dev", "held-out") \
+            or (part != "all" and mode != "fit") or (only and (mode != "fit" or not set(only) <= set(METHODS))):
+        print(f"bench/coverage.py: unknown arguments {args!r}; give run|render|choose CACHE_DIR, "
+              f"or fit CACHE_DIR [dev|held-out] [--method={'|'.join(METHODS)}]", file=sys.stderr)
+        return 2
     cases = _cases(2 if smoke else None)
+    if mode == "choose" or part == "dev":
+        # The calibration is chosen on the development worlds: fit (and read) nothing else.
+        cases = [c for c in cases if _is_dev(c[1])]
+    elif part == "held-out":
+        cases = [c for c in cases if not _is_dev(c[1])]
     if smoke:
         fits = _smoke_fits(cases)
     else:
         render_missing(cache, cases)
-        fits = fit_all(cache, cases)
+        if mode == "render":
+            return 0
+        fits = fit_all(cache, cases, tuple(only) or METHODS)
         if mode == "fit":
             return 0
     scored = score(cases, fits)

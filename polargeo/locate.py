@@ -30,7 +30,8 @@ MIN_FRAMES = 3
 
 def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, water: str | None = None,
                     bias_model: str | None = None, region=None,
-                    sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, checkpoint=None) -> LocateResult:
+                    sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, checkpoint=None,
+                    sun_track: str = "auto") -> LocateResult:
     """Estimate where a sequence was recorded.
 
     Parameters
@@ -56,6 +57,14 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
         Added in quadrature to each analytic frame's sigma [°].
     checkpoint : path, optional
         The learned model (default: the shipped checkpoint).
+    sun_track : {'auto', 'off'}
+        ``'auto'``: check the solver's position against the track of the
+        sun's azimuth the frames measured (a camera that does not turn
+        during the sequence) and, when the track contradicts it, re-solve
+        in the basin the track and the elevations agree on
+        (:func:`inversion.sun_track.apply_sun_track`; a turning camera's
+        track agrees with no basin and changes nothing). With ``region``
+        given it only checks. ``'off'``: elevations alone.
 
     Raises
     ------
@@ -71,6 +80,8 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
     from physics.geodesy import geodesic_distance_km
 
     check_locate_options(sigma_floor_deg=sigma_floor_deg, region=region)
+    if sun_track not in ("auto", "off"):
+        raise ValueError(f"--sun-track must be 'auto' or 'off' (got {sun_track!r})")
     if method in ("learned", "learned_curve") and correction is not None:
         raise ValueError(f"--correction calibrates the analytic curves; --method {method} has none to calibrate")
     corr = _load_correction(correction, water)
@@ -83,9 +94,18 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
     if n_used < MIN_FRAMES:
         raise ValueError(f"{seq.root}: only {n_used} usable frames of {len(seq)}; at least {MIN_FRAMES} "
                          "are needed to solve for latitude and longitude")
-    with jax.enable_x64(True):   # the solver is cheap; float64 keeps its covariance clean
-        geo = geolocate(curve.utc, np.nan_to_num(curve.elevation_deg), curve.sigma_deg, mask=curve.used,
-                        bias_model=bias_model, region=region)
+    def solve(reg):
+        with jax.enable_x64(True):   # the solver is cheap; float64 keeps its covariance clean
+            return geolocate(curve.utc, np.nan_to_num(curve.elevation_deg), curve.sigma_deg, mask=curve.used,
+                             bias_model=bias_model, region=reg)
+
+    geo, track = solve(region), None
+    if sun_track == "auto" and method != "learned":
+        from inversion.sun_track import apply_sun_track
+
+        with jax.enable_x64(True):
+            geo, track = apply_sun_track(geo, curve.utc, curve.elevation_deg, curve.sigma_deg, curve.used,
+                                         curve.heading_deg, solve=solve if region is None else None)
     head = (float(est.head_lat_deg), float(est.head_lon_deg)) if method == "learned" else None
     lat, lon = head if head is not None else (geo.lat_deg, geo.lon_deg)
     error_km = rmse = None
@@ -105,7 +125,7 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
                         elevation_rmse_deg=rmse, correction=prov, source=str(seq.root),
                         calibration=calibrate_geolocation(geo, method=method), head=head,
                         notes=() if est is None else tuple(est.notes),
-                        checkpoint=None if est is None else est.checkpoint)
+                        checkpoint=None if est is None else est.checkpoint, sun_track=track)
 
 
 def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, region=None) -> None:

@@ -25,6 +25,7 @@ class LocateResult:
     head: tuple[float, float] | None = None   # the learned head's (lat, lon): the position of "learned"
     notes: tuple[str, ...] = ()     # what was done to the input (subsampling, resizing)
     checkpoint: str | None = None
+    sun_track: dict | None = None   # inversion.sun_track.apply_sun_track's report (None: not checked)
 
     @property
     def lat_deg(self) -> float:
@@ -69,6 +70,7 @@ class LocateResult:
             "elevation_curve": self.curve.rows(),
             "nuisances": self.curve.nuisances, "notes": list(self.notes), "checkpoint": self.checkpoint,
             "curve_solver": None if self.head is None else {"lat": g.lat_deg, "lon": g.lon_deg},
+            "sun_track": self.sun_track,
         }
         return {"type": "Feature", "geometry": {"type": "Point", "coordinates": [self.lon_deg, self.lat_deg]},
                 "properties": props}

@@ -37,6 +37,9 @@ def locate(
                                    help="none, or cot: the solver absorbs a β·cot(elevation) bias."),
     region: Optional[str] = typer.Option(None, "--region", help="Prior box lat_min,lat_max,lon_min,lon_max [°]."),
     sigma_floor: float = typer.Option(0.5, "--sigma-floor", help="Added in quadrature to each frame's sigma [°]."),
+    sun_track: str = typer.Option("auto", "--sun-track",
+                                  help="auto: check the position against the sun's azimuth track the frames measured "
+                                       "(a camera that does not turn) and re-solve in the basin it agrees with; off."),
 ) -> None:
     """Estimate latitude and longitude from a day of polarization frames and their UTC times."""
     from formats.atomic import check_output_file
@@ -47,6 +50,8 @@ def locate(
     methods = parse_methods(method)
     if bias_model not in ("none", "cot"):
         raise ValueError(f"--bias-model {bias_model!r}: choose none or cot")
+    if sun_track not in ("auto", "off"):
+        raise ValueError(f"--sun-track {sun_track!r}: choose auto or off")
     box = _region(region)
     check_locate_options(sigma_floor_deg=sigma_floor, region=box)
     if out:
@@ -54,7 +59,8 @@ def locate(
     use_compilation_cache_folder()      # traced kernels kept beside the JAX cache: a second call skips tracing
     results = [locate_sequence(sequence, method=m, correction=correction, water=water,
                                bias_model=None if bias_model == "none" else bias_model, region=box,
-                               sigma_floor_deg=sigma_floor, checkpoint=checkpoint) for m in methods]
+                               sigma_floor_deg=sigma_floor, checkpoint=checkpoint, sun_track=sun_track)
+               for m in methods]
     if out:
         write_geojson(out, results if len(results) > 1 else results[0])
     for result in results:
@@ -88,6 +94,16 @@ def _print(result) -> None:
                        f"(cost {g.second.cost:.1f} vs {g.cost:.1f}){'  AMBIGUOUS' if g.ambiguous else ''}")
         if g.ill_posed:
             typer.echo("ill-posed: " + "; ".join(g.reasons))
+    t = result.sun_track
+    if t is not None:
+        if t["misfit_deg"] is None:
+            typer.echo(f"sun track: not checked ({t['n_frames']} frames with an azimuth)")
+        else:
+            moved = "" if t["status"] != "resolved" else (f"; moved from lat {t['elevation_only']['lat']:.4f} "
+                                                          f"lon {t['elevation_only']['lon']:.4f}, whose track "
+                                                          f"misfit was {t['elevation_only']['misfit_deg']:.1f}°")
+            typer.echo(f"sun track: {t['status']} (misfit {t['misfit_deg']:.1f}°, camera image-up azimuth "
+                       f"{t['camera_azimuth_deg']:.1f}°{moved})")
     if result.curve.nuisances:
         typer.echo("nuisances " + "  ".join(f"{k} {v:.3g}" for k, v in result.curve.nuisances.items()))
     if result.error_km is not None:
