@@ -15,7 +15,8 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
   frames (the baseline, same process; goal: ratio ≤ 2);
 - locate: wall time of ``polargeo locate SEQUENCE --json`` as a fresh
   process, cold (an empty JAX compilation cache) and warm (a second call
-  with the cache the first one filled; goal ≤ 5 s on 2 cores).
+  with the cache the first one filled; goal ≤ 5 s on 2 cores), with the
+  process's CPU time beside it (on a loaded machine the wall time says little).
 
 The sequence is synthetic, written in the sequence-folder format from the
 robust forward model itself (:class:`inversion.sequence_fit.RobustModel`:
@@ -196,6 +197,14 @@ def bench_sequence_fit(repeat, folder):
           f"({base_cpu / n * 1e3:.2f} ms CPU) -> robust = {rob_wall / base_wall:.2f}x the frame fit   goal <= 2")
 
 
+def _children_cpu() -> float:
+    """CPU time [s] (user + system) of this process's finished child processes."""
+    import resource
+
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def bench_locate(folder, method="robust"):
     """``polargeo locate FOLDER --json`` in fresh processes: cold (empty JAX cache), then warm."""
     import json
@@ -205,16 +214,17 @@ def bench_locate(folder, method="robust"):
     with tempfile.TemporaryDirectory(prefix="polargeo-jax-cache-") as cache:
         env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PLATFORMS="cpu")
         env.pop("POLARGEO_NO_JAX_CACHE", None)
-        walls, est = [], None
+        walls, cpus, est = [], [], None
         for _ in range(2):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), _children_cpu()
             p = subprocess.run(cmd, capture_output=True, text=True, env=env)
             walls.append(time.perf_counter() - t)
+            cpus.append(_children_cpu() - c)
             if p.returncode != 0:
                 raise SystemExit(f"polargeo locate failed ({p.returncode}): {p.stderr.strip()[-500:]}")
             est = json.loads(p.stdout)["properties"]
-    print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {walls[1]:.1f} s wall   "
-          f"goal warm <= 5")
+    print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {walls[1]:.1f} s wall "
+          f"(CPU {cpus[0]:.1f} s, {cpus[1]:.1f} s)   goal warm <= 5")
     print(f"  estimate lat {est['lat']:.4f} lon {est['lon']:.4f}, sigma NS/EW {est['sigma_ns_km']:.1f}/"
           f"{est['sigma_ew_km']:.1f} km, error {est['error_km']:.1f} km")
 

@@ -11,6 +11,10 @@ finds the bytes, deserializes them and runs the same program — whose
 compilation the persistent cache then skips. The program run is the one
 that was traced, so results are those of the plain ``jax.jit`` call.
 
+:func:`cached_array` keeps a computed constant the same way (the skylight
+table of :mod:`inversion.sequence_fit`: seconds of quadrature per process),
+as the exact ``.npy`` bytes of the array the computation returned.
+
 This package does no file I/O: the store is installed by the application
 (:func:`set_store`, an object with ``get(key) -> bytes | None`` and
 ``put(key, bytes)``); without one, kernels run as plain ``jax.jit`` calls.
@@ -33,6 +37,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.metadata
+import io
 import re
 import sys
 from collections.abc import Callable
@@ -135,27 +140,70 @@ def cached_call(name: str, static: Any, jitted: Callable, *args):
     key = kernel_key(name, static, args)
     fn = _LOADED.get(key)
     if fn is None:
-        from jax import export
-
-        data = store.get(key)
-        exp = None
-        if data is not None:
-            try:
-                exp = export.deserialize(bytearray(data))
-            except Exception:          # a truncated or foreign file: trace again and replace it
-                exp = None
-        if exp is None:
-            exp = _export(jitted, args)
-            try:
-                data = None if exp is None else bytes(exp.serialize())
-            except ImportError:        # jax.export serializes with the optional 'flatbuffers' package:
-                set_store(None)        # without it, plain jit calls from now on (no second tracing)
-                data = None
-            if data is None:           # not exportable: a plain jit call, as without a store
-                return jitted(*args)
-            store.put(key, data)
+        exp = _load_or_export(store, key, jitted, args)
+        if exp is None:                # not exportable: a plain jit call, as without a store
+            return jitted(*args)
         fn = _LOADED[key] = jax.jit(exp.call)
     return fn(*args)
+
+
+def _load_or_export(store, key, jitted, args):
+    """The exported program of ``key``: read back from the store, or traced now and stored (None: cannot)."""
+    from jax import export
+
+    data = store.get(key)
+    if data is not None:
+        try:
+            return export.deserialize(bytearray(data))
+        except Exception:              # a truncated or foreign file: trace again and replace it
+            pass
+    exp = _export(jitted, args)
+    try:
+        data = None if exp is None else bytes(exp.serialize())
+    except ImportError:                # jax.export serializes with the optional 'flatbuffers' package:
+        set_store(None)                # without it, plain jit calls from now on (no second tracing)
+        data = None
+    if data is None:
+        return None
+    store.put(key, data)
+    return exp
+
+
+def cached_array(name: str, static: Any, compute: Callable[[], Any]):
+    """``numpy.asarray(compute())``, through the store when one is installed (keyed like a kernel).
+
+    Parameters
+    ----------
+    name : str
+        The constant's name (part of the key).
+    static : hashable
+        Everything the value depends on besides the code, the library
+        versions and the float64 flag (which are in the key).
+    compute : callable
+        Returns the array; called only when the store has no readable copy.
+
+    Returns
+    -------
+    numpy.ndarray
+        Bit-for-bit the array ``compute`` returned (when it was first stored).
+    """
+    import numpy as np
+
+    store = get_store()
+    if store is None:
+        return np.asarray(compute())
+    key = kernel_key(f"array-{name}", static, ())
+    data = store.get(key)
+    if data is not None:
+        try:
+            return np.load(io.BytesIO(data), allow_pickle=False)
+        except Exception:              # a truncated or foreign file: compute again and replace it
+            pass
+    value = np.asarray(compute())
+    buf = io.BytesIO()
+    np.save(buf, value, allow_pickle=False)
+    store.put(key, buf.getvalue())
+    return value
 
 
 _REGISTERED: set = set()
@@ -196,4 +244,4 @@ def _export(jitted, args):
     return None
 
 
-__all__ = ["cached_call", "get_store", "kernel_key", "set_store"]
+__all__ = ["cached_array", "cached_call", "get_store", "kernel_key", "set_store"]

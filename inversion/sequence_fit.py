@@ -62,7 +62,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from inversion._robust import check_loss
-from inversion.compiled import cached_call
+from inversion.compiled import cached_array, cached_call
 from inversion.frame_fit import MIN_MEDIAN_DOLP, MIN_PIXEL_FRACTION, FrameFit, frame_fit_result
 from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_of, _observed, _pixel_residuals,
                                     _unit_aop, central_difference_jvp, jitted_least_squares, run_kernel,
@@ -129,6 +129,12 @@ def combined_sky(t, sky):
     f, _, r, delta = (_bounded(jnp.asarray(t))[i] for i in range(4))
     c = (1.0 - f) * (sky[..., 0, :] + delta * sky[..., 1, :]) + f * (sky[..., 2, :] + delta * sky[..., 3, :])
     return (r * c)[..., None, :]
+
+
+@functools.lru_cache(maxsize=4)
+def _sky_values(n_water: float, x64: bool) -> np.ndarray:
+    """The skylight table's values [E, T, A, 4, 3], kept between processes (its quadrature takes seconds)."""
+    return cached_array("skylight_table", (n_water, x64), lambda: skylight_table(n_water).values)
 
 
 #: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).
@@ -301,7 +307,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
     sb, ub, cam_b, n = prepare_frames(stokes, camera, masks, fit_size)
     circle = int(np.asarray(pixel_polar(cam_b)[2]).sum())
     model = RobustModel(float(n_water))
-    sky = jnp.asarray(skylight_table(float(n_water)).values, dtype=jnp.result_type(float))
+    sky = jnp.asarray(_sky_values(float(n_water), jax.config.jax_enable_x64), dtype=jnp.result_type(float))
     t0 = _unbounded([PRIOR_CENTRE[k] for k in NUISANCES])
     t = _unbounded([nuisances[k] for k in NUISANCES]) if nuisances else t0.copy()
     kw = dict(loss=loss, max_steps=max_steps, aop_scale_deg=aop_scale_deg)

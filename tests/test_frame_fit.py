@@ -224,3 +224,41 @@ def test_a_stored_kernel_gives_the_plain_jit_result_and_keys_follow_the_configur
     k = compiled.kernel_key("test_lm", ("a",), args)
     assert k != compiled.kernel_key("test_lm", ("b",), args)
     assert k != compiled.kernel_key("test_lm", ("a",), (jnp.ones(3), jnp.float32(2.0)))
+
+
+def test_a_stored_constant_is_read_back_bit_for_bit_and_a_broken_copy_is_recomputed():
+    """inversion/compiled.py cached_array (the robust fit's skylight table between processes): the stored
+    copy is exactly what was computed, it is computed once per key, and an unreadable copy is replaced."""
+    from inversion import compiled
+
+    class Store(dict):
+        def get(self, key):
+            return dict.get(self, key)
+
+        def put(self, key, data):
+            self[key] = data
+
+    calls = []
+    value = np.random.default_rng(3).normal(size=(4, 5, 3)).astype(np.float32)
+
+    def compute():
+        calls.append(1)
+        return value
+
+    store = Store()
+    try:
+        compiled.set_store(store)
+        first = compiled.cached_array("test_table", (1.333, False), compute)
+        again = compiled.cached_array("test_table", (1.333, False), compute)
+        assert len(calls) == 1 and len(store) == 1
+        compiled.cached_array("test_table", (1.34, False), compute)        # another configuration: another key
+        assert len(calls) == 2 and len(store) == 2
+        key = next(iter(store))
+        store[key] = store[key][:10]
+        broken = compiled.cached_array("test_table", (1.333, False), compute)
+        assert len(calls) == 3 and len(store[key]) > 10
+    finally:
+        compiled.set_store(None)
+    for out in (first, again, broken):
+        assert out.dtype == value.dtype
+        np.testing.assert_array_equal(out, value)
