@@ -123,12 +123,13 @@ class EllipseCalibration:
     chosen_on: tuple[str, ...] = ()
 
 
-#: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only.
+#: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only
+#: (64 days, fits of commit f9e7016, fit code id a78ae156cb48aaea).
 CALIBRATIONS: dict[str, EllipseCalibration] = {
-    "robust": EllipseCalibration("robust", floor_km=8192.0, radius_1sigma=0.014443056756777919,
-                                 radius_2sigma=0.49624264438006055, n_dev=32, chosen_on=("dev_clear", "dev_coastal")),
-    "analytic": EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=1.26853506633074,
-                                   radius_2sigma=8.828158975043511, n_dev=32, chosen_on=("dev_clear", "dev_coastal")),
+    "robust": EllipseCalibration("robust", floor_km=5.187358218604039, radius_1sigma=0.1952426474099455,
+                                 radius_2sigma=0.4568258576797832, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
+    "analytic": EllipseCalibration("analytic", floor_km=3.363585661014858, radius_1sigma=0.22360727994804724,
+                                   radius_2sigma=0.518753459950213, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
 }
 #: The method whose constants apply when none is named (``polargeo locate``'s default).
 DEFAULT_CALIBRATION_METHOD = "robust"
