@@ -14,8 +14,10 @@ Held out means held out:
   estimators read sequence folders through ``polargeo locate``);
 * cross-site: a learned estimator runs on a site only with a checkpoint
   whose training excluded that site (its JSON sidecar lists
-  ``exclude_sites``); otherwise its rows are "not run", or, with
-  ``train_missing``, a small model is trained here without that site;
+  ``exclude_sites``): the first such one of the given checkpoints (one per
+  held-out site, e.g. leave-one-site-out ones); otherwise its rows are "not
+  run", or, with ``train_missing``, a small model is trained here without
+  that site. The report records which checkpoint served each site;
 * the test sequences use the evaluation's own seed: their worlds, headings
   and sampler noise are never those of a library clip.
 
@@ -39,9 +41,10 @@ import numpy as np
 from formats import InputError, MissingFileError, read_json, write_json
 from polargeo.eval_sequences import (EVAL_SEED, RenderConfig, TestSpec, cross_site_specs, describe,
                                      render_test_sequence, same_site_specs, unrendered_fields, worlds_specs)
-from polargeo.estimators import ESTIMATORS, Estimate, available, default_checkpoint, run_estimator
+from polargeo.estimators import ESTIMATORS, Estimate, available, run_estimator
 from polargeo.evaluate_training import (SAME_SITE_TRAINING, SMALL_MODEL, SMALL_TRAINING, checkpoint_excluded_sites,
-                                        same_site_split_date, train_excluding, train_same_site)
+                                        checkpoint_list, checkpoint_serving, same_site_split_date, train_excluding,
+                                        train_same_site)
 from polargeo.results import PROTOCOLS, make_report, make_row, write_report
 
 __all__ = ["DEFAULT_CACHE", "SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites",
@@ -201,22 +204,34 @@ def _choose_estimators(requested: Sequence[str] | None, checkpoint: Path | None)
     return run, notes
 
 
-def _checkpoint_for(spec: TestSpec, protocol: str, ckpt: Path | None, train_missing: bool, libraries, cache,
+def _checkpoint_for(spec: TestSpec, protocol: str, ckpts: Sequence[Path], train_missing: bool, libraries, cache,
                     train_steps) -> tuple[Path | None, str, tuple[str, ...]]:
-    """(checkpoint, why not, row flags) for a learned estimator on ``spec``."""
-    excluded = checkpoint_excluded_sites(ckpt) if ckpt is not None else set()
+    """(checkpoint, why not, row flags) for a learned estimator on ``spec``.
+
+    Cross-site: the first of ``ckpts`` that excluded the site; the other
+    protocols use the first checkpoint only.
+    """
+    ckpt = ckpts[0] if ckpts else None
     if protocol == "cross-site":
-        if ckpt is not None and spec.site in excluded:
-            return ckpt, "", ()
+        use = checkpoint_serving(spec.site, ckpts)
+        if use is not None:
+            return use, "", ()
         if train_missing:
             return train_excluding(spec.site, libraries, cache, steps=train_steps), "", ("trained here without the site",)
         return None, f"no checkpoint excluding {spec.site}", ()
     if ckpt is None:
         return None, "no checkpoint", ()
+    excluded = checkpoint_excluded_sites(ckpt)
     if protocol == "same-site":
         return ckpt, "", ((f"(c) {spec.site} excluded from the checkpoint's synthesis",) if spec.site in excluded
                           else (f"(b) {spec.site} in the checkpoint's synthesis (its days not split)",))
     return ckpt, "", ()
+
+
+def _checkpoint_record(path: Path) -> dict[str, Any]:
+    """How a report names a checkpoint: path (checkout-relative), weights SHA-256 (16 hex), excluded sites, σ cal."""
+    return {"path": _shown_path(path), "sha256_16": _file_digest(path),
+            "excluded_sites": sorted(checkpoint_excluded_sites(path)), "sigma_calibration": _sigma_calibration(path)}
 
 
 def _same_site_a_row(spec: TestSpec, folder: Path, name: str, ckpt_a: Path, code: str) -> dict[str, Any]:
@@ -260,8 +275,10 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
         Frames per day, image size, spp, sensor (the cache key includes all).
     estimators : sequence of str, optional
         Default: every present one (absent ones are listed as not run).
-    checkpoint : path, optional
-        Learned model (default: the shipped default checkpoint, if any).
+    checkpoint : path or sequence of paths, optional
+        Learned model(s) (default: the shipped default checkpoint, if any).
+        Cross-site uses, at each site, the first one whose training excluded
+        it; same-site and worlds use the first one only.
     variants : sequence of str, optional
         World variants of the ``worlds`` protocol (default: all).
     cache : path
@@ -277,9 +294,11 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     """
     t_start = time.perf_counter()
     specs = plan_sequences(protocol, sites, days, variants)
-    ckpt = Path(checkpoint) if checkpoint else default_checkpoint()
-    if checkpoint and not Path(checkpoint).exists():
-        raise MissingFileError("--checkpoint", f"{checkpoint} does not exist", "give an existing checkpoint")
+    ckpts = checkpoint_list(checkpoint)
+    for c in ckpts if checkpoint else ():
+        if not c.exists():
+            raise MissingFileError("--checkpoint", f"{c} does not exist", "give an existing checkpoint")
+    ckpt = ckpts[0] if ckpts else None
     names, not_run = _choose_estimators(estimators, ckpt)
     skip = {}
     for s in specs:
@@ -294,7 +313,7 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     wants_learned = any(ESTIMATORS[n].learned for n in names)
     if train_missing and protocol == "cross-site" and wants_learned:
         for site in sorted({s.site for s in specs}):      # before any render: bad libraries fail fast
-            if ckpt is None or site not in checkpoint_excluded_sites(ckpt):
+            if checkpoint_serving(site, ckpts) is None:
                 train_excluding(site, libraries, cache, steps=train_steps)
     same_a: dict[str, Path] = {}
     if train_missing and protocol == "same-site" and wants_learned:
@@ -311,12 +330,15 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     rows = []
     jobs = [(s, f, n) for s, f in zip(specs, folders) for n in names]
     skipped: dict[tuple[str, str], str] = {}
+    served: dict[str, Path] = {}                   # site -> the checkpoint its learned rows used
     for i, (s, f, n) in enumerate(jobs):
         use, note = None, ()
         if ESTIMATORS[n].learned:
-            use, why, note = _checkpoint_for(s, protocol, ckpt, train_missing, libraries, cache, train_steps)
+            use, why, note = _checkpoint_for(s, protocol, ckpts, train_missing, libraries, cache, train_steps)
             if use is None:
                 skipped[(n, s.site)] = why
+            else:
+                served[s.site] = use
         if not ESTIMATORS[n].learned or use is not None:
             t0 = time.perf_counter()
             key = json.dumps([n, _checkpoint_key(use), code])
@@ -338,6 +360,11 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
                 "sites": sorted({s.site for s in specs}), "variants": sorted({s.variant for s in specs}),
                 "checkpoint": None if ckpt is None else _shown_path(ckpt), "checkpoint_sha256_16": ck_digest,
                 "checkpoint_sigma_calibration": _sigma_calibration(ckpt),
+                "checkpoints": [_checkpoint_record(c) for c in ckpts],
+                "checkpoint_by_site": {site: {"path": _shown_path(c), "sha256_16": _file_digest(c)}
+                                       for site, c in sorted(served.items())},
+                **({} if protocol == "cross-site" or len(ckpts) < 2 else
+                   {"checkpoint_use": "the first checkpoint only (several serve only cross-site)"}),
                 "cache": str(cache)}
     report = make_report(protocol, rows, command=command or f"polargeo evaluate --protocol {protocol}",
                          seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed},

@@ -28,8 +28,8 @@ from typing import Sequence
 from formats import MissingFileError
 from polargeo.eval_sequences import EVAL_SEED
 
-__all__ = ["SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites", "same_site_split_date",
-           "train_excluding", "train_same_site"]
+__all__ = ["SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites", "checkpoint_list",
+           "checkpoint_serving", "same_site_split_date", "train_excluding", "train_same_site"]
 
 
 def checkpoint_excluded_sites(checkpoint: str | Path) -> set[str]:
@@ -37,6 +37,21 @@ def checkpoint_excluded_sites(checkpoint: str | Path) -> set[str]:
     from learned.checkpoint import excluded_sites, read_meta
 
     return excluded_sites(read_meta(checkpoint))
+
+
+def checkpoint_list(checkpoint: str | Path | Sequence[str | Path] | None) -> list[Path]:
+    """``--checkpoint`` as a list: one path, several (repeated option), or none (the shipped default, if any)."""
+    from polargeo.estimators import default_checkpoint
+
+    if checkpoint is None or isinstance(checkpoint, (str, Path)):
+        one = Path(checkpoint) if checkpoint else default_checkpoint()
+        return [] if one is None else [one]
+    return [Path(c) for c in checkpoint if c] or checkpoint_list(None)
+
+
+def checkpoint_serving(site: str, checkpoints: Sequence[Path]) -> Path | None:
+    """The first of ``checkpoints`` whose training excluded ``site`` (the cross-site rule), or None."""
+    return next((c for c in checkpoints if site in checkpoint_excluded_sites(c)), None)
 
 
 def _check_libraries(libraries, why: str) -> None:

@@ -31,7 +31,9 @@ def evaluate(
     estimators: Optional[List[str]] = typer.Option(None, "--estimators",
                                                    help="Subset of analytic, analytic_cal, robust, learned, "
                                                         "learned_curve, fused (default: every present one)."),
-    checkpoint: Optional[str] = typer.Option(None, "--checkpoint", help="Learned model (default: the shipped one)."),
+    checkpoint: Optional[List[str]] = typer.Option(None, "--checkpoint",
+                                                   help="Learned model (repeatable; default: the shipped one). "
+                                                        "Cross-site: each site uses the first that excluded it."),
     variants: Optional[List[str]] = typer.Option(None, "--variants", help="World variants (worlds protocol)."),
     cache: str = typer.Option("eval_cache", "--cache", help="Rendered test sequences and estimates (resumable)."),
     train_missing: bool = typer.Option(False, "--train-missing",
@@ -53,7 +55,8 @@ def evaluate(
     bar, cb = rich_progress(protocol, stderr=True)
     with bar:
         path = run(protocol, sites=_names(sites) or None, out=out, days=days, config=config,
-                   estimators=_names(estimators) or None, checkpoint=checkpoint, variants=_names(variants) or None,
+                   estimators=_names(estimators) or None, checkpoint=list(checkpoint or ()) or None,
+                   variants=_names(variants) or None,
                    cache=cache, train_missing=train_missing, libraries=_names(library), train_steps=train_steps,
                    command=command, figures=figures, progress=cb)
     rep = read_report(path)
