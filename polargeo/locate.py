@@ -79,9 +79,7 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
     from inversion.geolocate import geolocate
     from physics.geodesy import geodesic_distance_km
 
-    check_locate_options(sigma_floor_deg=sigma_floor_deg, region=region)
-    if sun_track not in ("auto", "off"):
-        raise ValueError(f"--sun-track must be 'auto' or 'off' (got {sun_track!r})")
+    check_locate_options(sigma_floor_deg=sigma_floor_deg, region=region, sun_track=sun_track)
     if method in ("learned", "learned_curve") and correction is not None:
         raise ValueError(f"--correction calibrates the analytic curves; --method {method} has none to calibrate")
     corr = _load_correction(correction, water)
@@ -128,7 +126,8 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
                         checkpoint=None if est is None else est.checkpoint, sun_track=track)
 
 
-def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, region=None) -> None:
+def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, region=None,
+                         sun_track: str = "auto") -> None:
     """Refuse bad locate options before any file is read (one-line :class:`formats.InputError`)."""
     import math
 
@@ -136,6 +135,8 @@ def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, re
 
     if not (math.isfinite(sigma_floor_deg) and sigma_floor_deg >= 0):
         raise InputError("--sigma-floor", f"must be a finite angle >= 0 [°] (got {sigma_floor_deg})")
+    if sun_track not in ("auto", "off"):
+        raise InputError("--sun-track", f"{sun_track!r} is not a choice", "choose auto or off")
     if region is not None:
         lat0, lat1, lon0, lon1 = region
         if not all(math.isfinite(v) for v in region):

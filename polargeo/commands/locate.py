@@ -50,10 +50,8 @@ def locate(
     methods = parse_methods(method)
     if bias_model not in ("none", "cot"):
         raise ValueError(f"--bias-model {bias_model!r}: choose none or cot")
-    if sun_track not in ("auto", "off"):
-        raise ValueError(f"--sun-track {sun_track!r}: choose auto or off")
     box = _region(region)
-    check_locate_options(sigma_floor_deg=sigma_floor, region=box)
+    check_locate_options(sigma_floor_deg=sigma_floor, region=box, sun_track=sun_track)
     if out:
         check_output_file(out)
     use_compilation_cache_folder()      # traced kernels kept beside the JAX cache: a second call skips tracing
