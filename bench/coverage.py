@@ -60,6 +60,9 @@ WORLDS = {
     "overcast": dict(water="clear", depth_m=1.0, overcast_fraction=0.4),
     "dim_turbid": dict(water="turbid", depth_m=2.0, sun_dimming=0.5),
     "deep_coastal": dict(water="coastal", depth_m=4.0, max_depth=3),
+    # Added after the worlds above (appended, so their cases and seeds are unchanged): a surface
+    # tilted by 3° (a long swell over the patch the camera sees).
+    "dev_tilted": dict(water="coastal", depth_m=1.5, surface_tilt_deg=3.0, surface_tilt_azimuth_deg=60.0),
 }
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 32          # sequences per development world (2 x 32 = 64: the 39 % radius of 32 days is ±9 points)
@@ -312,6 +315,17 @@ def _summary(rep: dict) -> dict:
             for m, v in rep["methods"].items()}
 
 
+def _portable(arg: str) -> str:
+    """An argument as the report records it: a path inside the project relative to its root."""
+    p = Path(arg)
+    if p.is_absolute():
+        try:
+            return p.resolve().relative_to(ROOT).as_posix()
+        except ValueError:
+            return arg
+    return arg
+
+
 def main(argv: list[str]) -> int:
     smoke = "--smoke" in argv
     # --method=NAME fits one method only (two processes can share the work); choose/run need all.
@@ -345,7 +359,7 @@ def main(argv: list[str]) -> int:
         for m, cal in choose(scored).items():
             print(f"{m}: {cal!r}")
         return 0
-    rep = report(scored, "python bench/coverage.py " + " ".join(argv))
+    rep = report(scored, "python bench/coverage.py " + " ".join(_portable(a) for a in argv))
     if smoke:
         print(json.dumps(_summary(rep))[:600])
         return 0

@@ -115,7 +115,8 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
     from formats import frame_filename, read_frame, write_frame, write_sequence_json
 
     folder = Path(folder)
-    times, el, az = sequence_times(lat, lon, day, n_frames)
+    # The sun must clear a tilted surface: a grazing sun behind it cannot be rendered.
+    times, el, az = sequence_times(lat, lon, day, n_frames, min_elevation_deg=max(1.0, float(surface_tilt_deg) + 1.0))
     # Folders this call creates are removed again if it fails before any frame is on disk
     # (rmdir removes only empty folders, so rendered frames stay for a resume).
     created = [p for p in (folder, folder / "frames") if not p.exists()]

@@ -99,6 +99,16 @@ def test_sequence_renders_resumes_and_validates(tmp_path):
     assert len(read_sequence(folder)) == 3
 
 
+def test_a_tilted_surface_sequence_starts_once_the_sun_clears_it(tmp_path):
+    # A sun lower than the tilt is behind the surface (physics.refracted_sun refuses it): the
+    # day's frames start at tilt + 1°, as the evaluation's do (polargeo.eval_sequences.spec_times).
+    render_sequence(tmp_path / "s", lat=41.112, lon=20.8, day="2025-07-26", n_frames=3, water="clear",
+                    surface_tilt_deg=3.0, surface_tilt_azimuth_deg=60.0, **FAST)
+    seq = read_sequence(tmp_path / "s")
+    first, last = seq.frame(0).attrs["sun_elevation_deg"], seq.frame(2).attrs["sun_elevation_deg"]
+    assert 4.0 <= first < 5.0 and 4.0 <= last < 5.0
+
+
 def test_polar_night_has_nothing_to_render(tmp_path):
     with pytest.raises(ValueError, match="below"):
         render_sequence(tmp_path / "s", lat=80.0, lon=0.0, day="2025-12-21", n_frames=3, **FAST)
