@@ -64,6 +64,10 @@ WORLDS = {
     # tilted by 3° (a long swell over the patch the camera sees).
     "dev_tilted": dict(water="coastal", depth_m=1.5, surface_tilt_deg=3.0, surface_tilt_azimuth_deg=60.0),
 }
+#: The development worlds the calibration is chosen on. ``dev_tilted`` is a development diagnostic
+#: only: a whole-day surface tilt shifts the position by ~100 km per degree, a bias no floor and
+#: radii represent (chosen on all three, the 2σ radius becomes 8.4 and the 1σ radius 0.29).
+CALIBRATION_WORLDS = ("dev_clear", "dev_coastal")
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 32          # sequences per development world (2 x 32 = 64: the 39 % radius of 32 days is ±9 points)
 N_TEST = 25         # sequences per reported world (4 x 25 = 100)
@@ -238,7 +242,7 @@ def choose(scored: dict[str, list[dict]]) -> dict:
 
     out = {}
     for m, rows in scored.items():
-        dev = _dev(rows)
+        dev = [r for r in _dev(rows) if r["world"] in CALIBRATION_WORLDS]
         out[m] = choose_calibration([r["geolocation"] for r in dev], [r["err_ne_km"] for r in dev], method=m,
                                     chosen_on=sorted({r["world"] for r in dev}))
     return out
@@ -303,7 +307,7 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
     except OSError:
         commit = None
     return {"command": command, "git_commit": commit, "fit_code": fit_code_id(), "render": RENDER, "worlds": WORLDS,
-            "development_worlds": [w for w in WORLDS if _is_dev(w)],
+            "development_worlds": [w for w in WORLDS if _is_dev(w)], "calibration_worlds": list(CALIBRATION_WORLDS),
             "draws": {"development": DEV_DRAW, "held_out": HELD_OUT_DRAW,
                       "rule": "world w_i of draw d: numpy default_rng(1000*d + w_i); render seed (1000*d + w_i)*1000 + k"},
             "n_days": {w: sum(r["world"] == w for r in next(iter(scored.values()), [])) for w in WORLDS},
