@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -302,11 +301,9 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
         methods[m] = {"calibration": None if cal is None else dataclasses.asdict(cal),
                       "held_out": {k: _agg(test, m, k) for k in ("calibrated", "uncalibrated")},
                       "per_world": per_world, "rows": rows_out}
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    except OSError:
-        commit = None
-    return {"command": command, "git_commit": commit, "fit_code": fit_code_id(), "render": RENDER, "worlds": WORLDS,
+    from polargeo.results import git_commit
+
+    return {"command": command, "git_commit": git_commit(ROOT)["commit"], "fit_code": fit_code_id(), "render": RENDER, "worlds": WORLDS,
             "development_worlds": [w for w in WORLDS if _is_dev(w)], "calibration_worlds": list(CALIBRATION_WORLDS),
             "draws": {"development": DEV_DRAW, "held_out": HELD_OUT_DRAW,
                       "rule": "world w_i of draw d: numpy default_rng(1000*d + w_i); render seed (1000*d + w_i)*1000 + k"},
@@ -317,17 +314,6 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
 def _summary(rep: dict) -> dict:
     return {m: {"held_out": v["held_out"], "per_world": {w: a["calibrated"] for w, a in v["per_world"].items()}}
             for m, v in rep["methods"].items()}
-
-
-def _portable(arg: str) -> str:
-    """An argument as the report records it: a path inside the project relative to its root."""
-    p = Path(arg)
-    if p.is_absolute():
-        try:
-            return p.resolve().relative_to(ROOT).as_posix()
-        except ValueError:
-            return arg
-    return arg
 
 
 def main(argv: list[str]) -> int:
@@ -363,7 +349,11 @@ def main(argv: list[str]) -> int:
         for m, cal in choose(scored).items():
             print(f"{m}: {cal!r}")
         return 0
-    rep = report(scored, "python bench/coverage.py " + " ".join(_portable(a) for a in argv))
+    from polargeo.results import shown_path
+
+    # The cache folder as a checkout-relative path: no machine paths in results.
+    shown = [shown_path(a) if len(args) > 1 and a == args[1] else a for a in argv]
+    rep = report(scored, "python bench/coverage.py " + " ".join(shown))
     if smoke:
         print(json.dumps(_summary(rep))[:600])
         return 0

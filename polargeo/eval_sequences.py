@@ -241,9 +241,8 @@ def spec_times(spec: TestSpec, config: RenderConfig):
     """UTC times (datetime64[ns]) of the spec's frames: the day's samples, cut to its arc."""
     from render import sequence_times
 
-    # The sun must clear the (tilted) surface: a grazing sun behind it cannot be rendered.
-    lowest = max(MIN_ELEVATION_DEG, float(spec.world.tilt_deg) + 1.0)
-    times, _, _ = sequence_times(spec.lat, spec.lon, spec.date, int(config.frames), min_elevation_deg=lowest)
+    times, _, _ = sequence_times(spec.lat, spec.lon, spec.date, int(config.frames),
+                                 min_elevation_deg=MIN_ELEVATION_DEG, surface_tilt_deg=float(spec.world.tilt_deg))
     n = len(times)
     a, b = int(round(spec.arc[0] * n)), int(round(spec.arc[1] * n))
     return times[a:max(b, a + 3)]

@@ -45,7 +45,7 @@ from polargeo.estimators import ESTIMATORS, Estimate, available, run_estimator
 from polargeo.evaluate_training import (SAME_SITE_TRAINING, SMALL_MODEL, SMALL_TRAINING, checkpoint_excluded_sites,
                                         checkpoint_list, checkpoint_serving, same_site_split_date, train_excluding,
                                         train_same_site)
-from polargeo.results import PROTOCOLS, make_report, make_row, write_report
+from polargeo.results import PROTOCOLS, make_report, make_row, shown_path, write_report
 
 __all__ = ["DEFAULT_CACHE", "SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites",
            "evaluate", "plan_sequences", "same_site_split_date", "train_excluding", "train_same_site"]
@@ -72,13 +72,6 @@ def plan_sequences(protocol: str, sites: Sequence[str] | None, days: int, varian
     if not specs:
         raise InputError("--protocol", f"{protocol}: no test sequences for these options", "name sites or variants")
     return specs
-
-
-def _shown_path(path) -> str:
-    """A path as reports show it: relative to the checkout when inside it (no machine paths in results)."""
-    root = Path(__file__).resolve().parents[1]
-    p = Path(path).resolve()
-    return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
 
 
 def _code_digest() -> str:
@@ -230,7 +223,7 @@ def _checkpoint_for(spec: TestSpec, protocol: str, ckpts: Sequence[Path], train_
 
 def _checkpoint_record(path: Path) -> dict[str, Any]:
     """How a report names a checkpoint: path (checkout-relative), weights SHA-256 (16 hex), excluded sites, σ cal."""
-    return {"path": _shown_path(path), "sha256_16": _file_digest(path),
+    return {"path": shown_path(path), "sha256_16": _file_digest(path),
             "excluded_sites": sorted(checkpoint_excluded_sites(path)), "sigma_calibration": _sigma_calibration(path)}
 
 
@@ -358,10 +351,10 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
     settings = {"protocol": protocol, **({} if protocol == "worlds" else {"days": int(days)}),
                 **dataclasses.asdict(config),
                 "sites": sorted({s.site for s in specs}), "variants": sorted({s.variant for s in specs}),
-                "checkpoint": None if ckpt is None else _shown_path(ckpt), "checkpoint_sha256_16": ck_digest,
+                "checkpoint": None if ckpt is None else shown_path(ckpt), "checkpoint_sha256_16": ck_digest,
                 "checkpoint_sigma_calibration": _sigma_calibration(ckpt),
                 "checkpoints": [_checkpoint_record(c) for c in ckpts],
-                "checkpoint_by_site": {site: {"path": _shown_path(c), "sha256_16": _file_digest(c)}
+                "checkpoint_by_site": {site: {"path": shown_path(c), "sha256_16": _file_digest(c)}
                                        for site, c in sorted(served.items())},
                 **({} if protocol == "cross-site" or len(ckpts) < 2 else
                    {"checkpoint_use": "the first checkpoint only (several serve only cross-site)"}),

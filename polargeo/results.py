@@ -41,7 +41,7 @@ from formats import InputError, read_json, write_json
 from polargeo.report import finite_or_none, package_versions
 
 __all__ = ["SCHEMA", "PROTOCOLS", "THRESHOLDS_KM", "aggregate", "error_components_km",
-           "git_commit", "make_report", "make_row", "read_report", "write_report"]
+           "git_commit", "make_report", "make_row", "read_report", "shown_path", "write_report"]
 
 #: Identifies the layout of ``report.json`` (bump on an incompatible change).
 SCHEMA = "polargeo.results/1"
@@ -163,6 +163,13 @@ def _estimator_order(rows):
     for i, r in enumerate(rows):
         first.setdefault(r["estimator"], i)
     return lambda e: first[e]
+
+
+def shown_path(path) -> str:
+    """A path as reports show it: relative to the checkout when inside it (no machine paths in results)."""
+    root = Path(__file__).resolve().parents[1]
+    p = Path(path).resolve()
+    return str(p.relative_to(root)) if p.is_relative_to(root) else str(path)
 
 
 def git_commit(root: str | Path | None = None) -> dict[str, Any]:

@@ -122,6 +122,7 @@ def _elevations(utc_s: np.ndarray, lat: float, lon: float) -> np.ndarray:
 def plan_clips(site_name: str, days: int, config: BuildConfig = BuildConfig()) -> list[ClipSpec]:
     """Every clip of ``days`` days at a site (deterministic in ``config.seed``)."""
     from physics.trajectory import daylight
+    from render.sequence import SUN_CLEARANCE_DEG
 
     try:
         site = load_site(site_name)
@@ -148,9 +149,9 @@ def plan_clips(site_name: str, days: int, config: BuildConfig = BuildConfig()) -
             rng = clip_rng(config.seed, site.name, clip_id)
             heading = float(rng.uniform(0.0, 360.0))
             world = prior.sample(rng)
-            # a tilted surface hides a sun lower than the tilt: keep the sun 1° above it
+            # a tilted surface hides a sun lower than the tilt: keep the sun clear of it
             sel = slice(k, k + int(config.clip_frames))
-            ok = el[sel] >= world.tilt_deg + 1.0
+            ok = el[sel] >= world.tilt_deg + SUN_CLEARANCE_DEG
             if not ok.any():
                 continue
             clips.append(ClipSpec(site=site.name, clip_id=clip_id, date=date,

@@ -22,17 +22,21 @@ from render.render_frame import (DEFAULT_MAX_DEPTH, DEFAULT_SKY_RATIO, check_wri
                                  request_key)
 from render.scene import SKY_DOLP_MAX
 
-__all__ = ["render_sequence", "render_site_sequence", "sequence_times"]
+__all__ = ["SUN_CLEARANCE_DEG", "render_sequence", "render_site_sequence", "sequence_times"]
 
+#: How far above a tilted surface's plane the sun must be to be rendered [°] (a sun lower than the
+#: tilt is behind the surface: :func:`physics.refracted_sun` refuses it).
+SUN_CLEARANCE_DEG = 1.0
 
 
 def sequence_times(lat: float, lon: float, day: str, n_frames: int = 64,
-                   min_elevation_deg: float = 1.0):
+                   min_elevation_deg: float = 1.0, surface_tilt_deg: float = 0.0):
     """UTC times and sun positions of a day's frames.
 
     Uses :func:`physics.trajectory.sun_trajectory` (the paper's evenly spaced
     daylight samples) between the moments the sun crosses
-    ``min_elevation_deg`` (a grazing sun cannot be rendered).
+    ``min_elevation_deg`` (a grazing sun cannot be rendered), raised to
+    ``surface_tilt_deg`` + :data:`SUN_CLEARANCE_DEG` for a tilted surface.
 
     Returns
     -------
@@ -41,6 +45,7 @@ def sequence_times(lat: float, lon: float, day: str, n_frames: int = 64,
     """
     from physics.trajectory import sun_trajectory
 
+    min_elevation_deg = max(float(min_elevation_deg), float(surface_tilt_deg) + SUN_CLEARANCE_DEG)
     traj = sun_trajectory(float(lat), float(lon), str(day), n_samples=int(n_frames),
                           threshold_deg=float(min_elevation_deg))
     if str(np.asarray(traj.kind)) == "polar_night":
@@ -115,8 +120,7 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
     from formats import frame_filename, read_frame, write_frame, write_sequence_json
 
     folder = Path(folder)
-    # The sun must clear a tilted surface: a grazing sun behind it cannot be rendered.
-    times, el, az = sequence_times(lat, lon, day, n_frames, min_elevation_deg=max(1.0, float(surface_tilt_deg) + 1.0))
+    times, el, az = sequence_times(lat, lon, day, n_frames, surface_tilt_deg=surface_tilt_deg)
     # Folders this call creates are removed again if it fails before any frame is on disk
     # (rmdir removes only empty folders, so rendered frames stay for a resume).
     created = [p for p in (folder, folder / "frames") if not p.exists()]
