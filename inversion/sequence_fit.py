@@ -69,9 +69,10 @@ from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_
                                     with_tangent_map)
 from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
 from physics.fisheye import FisheyeCamera, pixel_polar
-from physics.single_scattering import single_scattering_stokes
-from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes
+from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
+from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
 from physics.snell import N_WATER
+from physics.surface_tilt import in_tilted_frame, sun_in_surface_frame, surface_rotation
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
@@ -104,24 +105,38 @@ class RobustModel:
     """Sun (molecules + particles) + scattered Rayleigh skylight; ``margs = (t, sky_table_values)``."""
 
     n_water: float = N_WATER
+    #: The surface's tilt components (t_x, t_y) [°] in the camera frame (:mod:`physics.surface_tilt`),
+    #: known, not fitted; (0, 0) is a surface ⟂ the optical axis.
+    surface_tilt: tuple = (0.0, 0.0)
 
     def stokes(self, e, h, camera, margs):
-        """Modelled (S0, S1, S2) [H, W, 3] at one (elevation [°], heading [°])."""
+        """Modelled (S0, S1, S2) [H, W, 3] at one sun (elevation [°], heading [°]) in the camera frame."""
         t, sky = margs
-        f, p_max, r, delta = (_bounded(t)[i] for i in range(4))
-        sun = single_scattering_stokes(e, h, camera, n_water=self.n_water, particle_fraction=f,
-                                       particle_g=TABLE_PARTICLE_G, particle_p_max=p_max,
-                                       depolarization=WATER_RHO)[..., :3]
-        k = table_stokes(sky, e, h, camera)                                   # [H, W, K, 3]
-        if sky.shape[-2] == 1:              # already combined for this θ (:func:`combined_sky`)
-            return sun + k[..., 0, :]
-        skyl = (1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :])
-        return sun + r * skyl
+        f, p_max = (_bounded(t)[i] for i in range(2))
+        water = dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
+                     particle_p_max=p_max, depolarization=WATER_RHO)
+        if not any(self.surface_tilt):
+            sun = single_scattering_stokes(e, h, camera, **water)[..., :3]
+            return sun + _sky_term(table_stokes(sky, e, h, camera), t)
+        # The level model in the surface's frame, rotated back into the camera's image.
+        def level(e_s, h_s, zen, phi):
+            return (single_scattering_stokes_at(e_s, h_s, zen, phi, **water)[..., :3]
+                    + _sky_term(table_stokes_at(sky, e_s, h_s, zen, phi), t))
+
+        return in_tilted_frame(level, e, h, camera, self.surface_tilt)
 
     def unit(self, e, h, camera, margs):
         if jnp.ndim(e) > 0:
             return jax.vmap(lambda a, b: self.unit(a, b, camera, margs))(e, h)
         return _unit_aop(self.stokes(e, h, camera, margs))
+
+
+def _sky_term(k, t):
+    """The sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
+    if k.shape[-2] == 1:
+        return k[..., 0, :]
+    f, _, r, delta = (_bounded(t)[i] for i in range(4))
+    return r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
 
 
 def combined_sky(t, sky):
@@ -159,6 +174,16 @@ class SequenceFit:
     frames: FrameFit
     nuisances: dict
     history: list
+    surface_tilt: tuple = (0.0, 0.0)
+
+    def sun_above_surface(self):
+        """Per-frame (elevation above the surface, heading in the surface frame) [°] (NaN where unfitted)."""
+        e, h = (np.asarray(x, float) for x in (self.frames.elevation_deg, self.frames.heading_deg))
+        if not any(self.surface_tilt):
+            return e, h
+        with jax.enable_x64(True):
+            es, hs = sun_in_surface_frame(e, h, surface_rotation(*self.surface_tilt))
+        return np.asarray(es), np.mod(np.asarray(hs), 360.0)
 
     @property
     def elevation_deg(self):
@@ -267,10 +292,28 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
     return np.asarray(value), float(cost), bool(ok)
 
 
+#: The largest surface tilt the model takes [°] (as the renderer: a flat patch, not a wave face).
+MAX_TILT_DEG = 45.0
+
+
+def _check_tilt(surface_tilt) -> tuple:
+    """``surface_tilt`` as a hashable (t_x, t_y) [°]; None is level."""
+    if surface_tilt is None:
+        return (0.0, 0.0)
+    try:
+        tx, ty = (float(v) for v in surface_tilt)
+    except (TypeError, ValueError):
+        raise ValueError(f"surface_tilt must be two numbers (t_x, t_y) in degrees (got {surface_tilt!r})") from None
+    if not (math.isfinite(tx) and math.isfinite(ty)) or math.hypot(tx, ty) >= MAX_TILT_DEG:
+        raise ValueError(f"surface_tilt must be finite and under {MAX_TILT_DEG:g}° (got {tx:g}, {ty:g})")
+    return (tx, ty)
+
+
 def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N_WATER,
                  fit_size: Integral | None = DEFAULT_FIT_SIZE, loss: str = "cauchy",
                  aop_scale_deg: Real = DEFAULT_AOP_SCALE_DEG, rounds: Integral = DEFAULT_ROUNDS,
-                 max_steps: Integral = 60, nuisances: dict | None = None, joint: bool = False) -> SequenceFit:
+                 max_steps: Integral = 60, nuisances: dict | None = None, joint: bool = False,
+                 surface_tilt: tuple | None = None) -> SequenceFit:
     """Fit every frame's sun elevation and heading with water and sky nuisances shared by the sequence.
 
     Parameters
@@ -294,6 +337,18 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
         the model describes exactly, but on renders with multiple scattering
         (which the model leaves out) they moved the elevations further from
         the truth than the alternation (development set), so it is off.
+    surface_tilt : (float, float), optional
+        The water surface's tilt relative to the camera, known (an
+        inclinometer on the camera, a level surface): its components
+        (t_x, t_y) = τ·(sin a, cos a) [°], the normal leaning τ toward
+        azimuth a from the camera heading (image up), τ < 45°. The model is
+        then the level model in the surface's frame (:mod:`physics.surface_tilt`);
+        the frames' (e, h) stay in the camera frame, and
+        :meth:`SequenceFit.sun_above_surface` gives the sun relative to the
+        surface. Not fitted: fitted from the frames alone it is not
+        identified (the sun term follows the refracted beam, and the frames'
+        suns are free), and on level development days the model's mismatch
+        drew spurious tilts of up to 3° (docs/evaluation.md).
 
     Returns
     -------
@@ -306,7 +361,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
         raise ValueError(f"nuisances must give exactly {', '.join(NUISANCES)} (got {sorted(nuisances)})")
     sb, ub, cam_b, n = prepare_frames(stokes, camera, masks, fit_size)
     circle = int(np.asarray(pixel_polar(cam_b)[2]).sum())
-    model = RobustModel(float(n_water))
+    model = RobustModel(float(n_water), _check_tilt(surface_tilt))
     sky = jnp.asarray(_sky_values(float(n_water), jax.config.jax_enable_x64), dtype=jnp.result_type(float))
     t0 = _unbounded([PRIOR_CENTRE[k] for k in NUISANCES])
     t = _unbounded([nuisances[k] for k in NUISANCES]) if nuisances else t0.copy()
@@ -330,7 +385,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
         t, cost, ok = _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint)
         history[-1].update(nuisance_cost=cost, nuisance_converged=ok)
     fitted = dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t))))))
-    return SequenceFit(frame_fit_result(out, cam_b), fitted, history)
+    return SequenceFit(frame_fit_result(out, cam_b), fitted, history, model.surface_tilt)
 
 
-__all__ = ["BOUNDS", "NUISANCES", "PRIOR_CENTRE", "RobustModel", "SequenceFit", "fit_sequence"]
+__all__ = ["BOUNDS", "MAX_TILT_DEG", "NUISANCES", "PRIOR_CENTRE", "RobustModel", "SequenceFit", "fit_sequence"]

@@ -293,11 +293,38 @@ def _pixel_lookup(camera: FisheyeCamera):
     """
     with jax.ensure_compile_time_eval():
         zen, phi, inside = (np.asarray(a, dtype=np.float64) for a in pixel_polar(camera))
-    g = np.asarray(TABLE_ZENITHS)
-    u = np.clip((zen - g[0]) / (g[1] - g[0]), 0.0, len(g) - 1.000001)
-    it = np.floor(u).astype(np.int32)
-    return (it, (u - it), phi, np.cos(2 * np.radians(phi)), np.sin(2 * np.radians(phi)),
+    it, wt = _zenith_weights(zen, np)
+    return (it, wt, phi, np.cos(2 * np.radians(phi)), np.sin(2 * np.radians(phi)),
             inside.astype(bool))
+
+
+def _zenith_weights(zenith_deg, xp):
+    """Grid row and weight of each view zenith angle in the table's θ axis."""
+    g = TABLE_ZENITHS
+    u = xp.clip((zenith_deg - g[0]) / (g[1] - g[0]), 0.0, len(g) - 1.000001)
+    it = xp.floor(u).astype(xp.int32)
+    return it, u - it
+
+
+def _interpolate(values, sun_elevation_deg, sun_heading_deg, it, wt, phi):
+    """Trilinear table lookup [..., K, 3] in the views' local (e_θ, ·) basis."""
+    n_e, n_t, n_a = len(TABLE_ELEVATIONS), len(TABLE_ZENITHS), len(TABLE_AZIMUTHS)
+    flat = values.reshape((n_e * n_t * n_a,) + values.shape[3:])     # one flat gather is fastest on CPU
+    step_e, step_a = TABLE_ELEVATIONS[1] - TABLE_ELEVATIONS[0], TABLE_AZIMUTHS[1] - TABLE_AZIMUTHS[0]
+    ue = jnp.clip((jnp.asarray(sun_elevation_deg) - TABLE_ELEVATIONS[0]) / step_e, 0.0, n_e - 1.000001)
+    ie = jnp.floor(ue).astype(jnp.int32)
+    fe = ue - ie
+    ua = jnp.clip(jnp.mod(jnp.asarray(phi) - sun_heading_deg, 360.0) / step_a, 0.0, n_a - 1.000001)
+    ia = jnp.floor(ua).astype(jnp.int32)
+    fa = (ua - ia)[..., None, None]
+    w = wt[..., None, None]
+    base = (ie * n_t + it) * n_a + ia
+    v = 0.0
+    for de, we in ((0, 1.0 - fe), (n_t * n_a, fe)):
+        for dt, wz in ((0, 1.0 - w), (n_a, w)):
+            for da, wa in ((0, 1.0 - fa), (1, fa)):
+                v = v + we * wz * wa * flat[base + de + dt + da]
+    return v
 
 
 def table_stokes(values, sun_elevation_deg, sun_heading_deg, camera: FisheyeCamera):
@@ -321,26 +348,26 @@ def table_stokes(values, sun_elevation_deg, sun_heading_deg, camera: FisheyeCame
         (S0, S1, S2) per component in the image frame; 0 outside the image circle.
     """
     it, wt, phi, c2, s2, inside = _pixel_lookup(camera)
-    n_e, n_t, n_a = len(TABLE_ELEVATIONS), len(TABLE_ZENITHS), len(TABLE_AZIMUTHS)
-    flat = values.reshape((n_e * n_t * n_a,) + values.shape[3:])     # one flat gather is fastest on CPU
-    step_e, step_a = TABLE_ELEVATIONS[1] - TABLE_ELEVATIONS[0], TABLE_AZIMUTHS[1] - TABLE_AZIMUTHS[0]
-    ue = jnp.clip((jnp.asarray(sun_elevation_deg) - TABLE_ELEVATIONS[0]) / step_e, 0.0, n_e - 1.000001)
-    ie = jnp.floor(ue).astype(jnp.int32)
-    fe = ue - ie
-    ua = jnp.clip(jnp.mod(jnp.asarray(phi) - sun_heading_deg, 360.0) / step_a, 0.0, n_a - 1.000001)
-    ia = jnp.floor(ua).astype(jnp.int32)
-    fa = (ua - ia)[..., None, None]
-    w = wt[..., None, None]
-    base = (ie * n_t + it) * n_a + ia
-    v = 0.0
-    for de, we in ((0, 1.0 - fe), (n_t * n_a, fe)):
-        for dt, wz in ((0, 1.0 - w), (n_a, w)):
-            for da, wa in ((0, 1.0 - fa), (1, fa)):
-                v = v + we * wz * wa * flat[base + de + dt + da]
+    v = _interpolate(values, sun_elevation_deg, sun_heading_deg, it, wt, phi)
     q, u = rotate_linear_components(v[..., 1], v[..., 2], c2[..., None], -s2[..., None])
     return jnp.where(inside[..., None, None], jnp.stack([v[..., 0], q, u], -1), 0.0)
 
 
+def table_stokes_at(values, sun_elevation_deg, sun_heading_deg, zenith_deg, phi_deg):
+    """:func:`table_stokes` at arbitrary view directions (θ [°], image polar angle φ [°], any shape [...]).
+
+    Returns
+    -------
+    Array [..., K, 3]
+        (S0, S1, S2) per component in the image frame of those directions (AoP = φ + β).
+    """
+    it, wt = _zenith_weights(jnp.asarray(zenith_deg), jnp)
+    v = _interpolate(values, sun_elevation_deg, sun_heading_deg, it, wt, phi_deg)
+    c2, s2 = jnp.cos(2 * jnp.radians(phi_deg)), jnp.sin(2 * jnp.radians(phi_deg))
+    q, u = rotate_linear_components(v[..., 1], v[..., 2], c2[..., None], -s2[..., None])
+    return jnp.stack([v[..., 0], q, u], -1)
+
+
 __all__ = ["ResponseTable", "horizontal_basis", "rayleigh_sky_stokes", "scattered_from_sources",
-           "scattered_skylight_local", "skylight_sources", "skylight_table", "table_stokes", "tabulate",
+           "scattered_skylight_local", "skylight_sources", "skylight_table", "table_stokes", "table_stokes_at", "tabulate",
            "window_quadrature", "TABLE_PARTICLE_G", "TABLE_PARTICLE_P_MAX", "WATER_RHO"]

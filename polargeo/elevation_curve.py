@@ -62,18 +62,29 @@ class ElevationCurve:
 
 
 def fit_sequence(folder, *, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, correction=None,
-                 water: str | None = None, fit_options: dict[str, Any] | None = None, robust: bool = False):
+                 water: str | None = None, fit_options: dict[str, Any] | None = None, robust: bool = False,
+                 camera_tilt: tuple[float, float] | None = None, surface_tilt: tuple[float, float] | None = None):
     """Read a sequence folder and fit every frame: (Sequence, ElevationCurve).
 
     ``robust`` fits the water and sky nuisances shared by the sequence
     (:func:`inversion.sequence_fit.fit_sequence`) instead of the
     single-scattering frame fit. ``correction`` (a
     :class:`inversion.mismatch.MismatchCorrection`, a path to one, or None)
-    is applied to the fitted elevations and sigmas.
+    is applied to the fitted elevations and sigmas. ``camera_tilt`` (robust
+    only): the camera's lean from the vertical (τ, azimuth b from its
+    heading) [°], measured (an inclinometer) under a level surface; the
+    curve is then the sun's elevation above the surface. ``surface_tilt``
+    (robust only): the other case, a camera along the vertical under a
+    surface of known tilt (t_x, t_y) [°] in its frame
+    (:func:`inversion.sequence_fit.fit_sequence`); the curve stays the
+    sun's elevation above the camera's horizon.
     """
     from formats import read_sequence
 
     correction = _load_correction(correction, water)   # a bad correction or water fails before any fitting
+    tilt = check_camera_tilt(camera_tilt, robust)
+    if surface_tilt is not None and (tilt is not None or not robust):
+        raise ValueError("surface_tilt: the robust model only, and not with camera_tilt")
     seq = read_sequence(folder)
     stokes, masks = seq.load(check=True)       # InputError for unusable frames or different sizes
     _require_signal(stokes, masks, seq.root)
@@ -81,14 +92,39 @@ def fit_sequence(folder, *, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, co
     if robust:
         from inversion.sequence_fit import fit_sequence as fit_robust
 
-        result = fit_robust(stokes, seq.camera, masks, **(fit_options or {}))
+        options = dict(fit_options or {})
+        if tilt is not None:
+            from physics.surface_tilt import surface_tilt_of_camera
+
+            options["surface_tilt"] = tuple(float(v) for v in surface_tilt_of_camera(*tilt))
+        elif surface_tilt is not None:
+            options["surface_tilt"] = tuple(float(v) for v in surface_tilt)
+        result = fit_robust(stokes, seq.camera, masks, **options)
         fit, nuisances = result.frames, dict(result.nuisances)
+        if tilt is not None:
+            e, h = result.sun_above_surface()
+            fit = dataclasses.replace(fit, elevation_deg=e, heading_deg=h)
     else:
         from inversion.frame_fit import fit_frames
 
         fit = fit_frames(stokes, seq.camera, masks, **(fit_options or {}))
     curve = _curve(seq.utc, fit, sigma_floor_deg, correction, water)
     return seq, dataclasses.replace(curve, nuisances=nuisances)
+
+
+def check_camera_tilt(camera_tilt, robust: bool = True):
+    """``camera_tilt`` as (τ, b) [°], or None; the methods that cannot use it refuse it (ValueError)."""
+    if camera_tilt is None:
+        return None
+    from inversion.sequence_fit import MAX_TILT_DEG
+
+    tau, b = (float(v) for v in camera_tilt)
+    if not (np.isfinite(tau) and np.isfinite(b)) or not 0.0 <= tau < MAX_TILT_DEG:
+        raise ValueError(f"--camera-tilt {tau:g}: give the camera's lean from the vertical in [0, "
+                         f"{MAX_TILT_DEG:g})° and a finite --camera-tilt-azimuth")
+    if not robust:
+        raise ValueError("--camera-tilt is used by the robust model only: --method robust or fused")
+    return (tau, b)
 
 
 def _require_signal(stokes, masks, where) -> None:
@@ -215,16 +251,19 @@ def _learned_curve(est) -> ElevationCurve:
 
 
 def elevation_curve(folder, method: str = DEFAULT_METHOD, *, correction=None, water: str | None = None,
-                    sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, checkpoint=None, region=None):
+                    sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, checkpoint=None, region=None,
+                    camera_tilt: tuple[float, float] | None = None, surface_tilt: tuple[float, float] | None = None):
     """One method's elevation curve of a sequence folder: (Sequence, ElevationCurve, learned estimate or None).
 
-    Estimators see pixels, masks, UTC times and the camera only; the learned
-    ones also the checkpoint (default: the shipped one).
+    Estimators see pixels, masks, UTC times and the camera only (and, if
+    measured, the camera's tilt: :func:`fit_sequence`); the learned ones
+    also the checkpoint (default: the shipped one).
     """
     from formats import read_sequence
 
     if method not in METHODS:
         raise ValueError(f"--method {method!r}: unknown method; available {', '.join(METHODS)}")
+    check_camera_tilt(camera_tilt, method in ("robust", "fused"))
     est = None
     if method in LEARNED_METHODS:
         from learned.infer import predict_sequence
@@ -232,7 +271,7 @@ def elevation_curve(folder, method: str = DEFAULT_METHOD, *, correction=None, wa
         est = predict_sequence(folder, checkpoint, solve=False, region=region)
     if method in ("analytic", "robust", "fused"):
         seq, curve = fit_sequence(folder, sigma_floor_deg=sigma_floor_deg, correction=correction, water=water,
-                                  robust=method != "analytic")
+                                  robust=method != "analytic", camera_tilt=camera_tilt, surface_tilt=surface_tilt)
         if method == "fused":
             from learned.infer import fuse_with_analytic
 
@@ -246,5 +285,5 @@ def elevation_curve(folder, method: str = DEFAULT_METHOD, *, correction=None, wa
 
 
 __all__ = ["DEFAULT_METHOD", "DEFAULT_SIGMA_FLOOR_DEG", "ElevationCurve", "LEARNED_METHODS", "METHODS",
-           "NO_SIGNAL_DOLP", "elevation_curve", "fit_frame_files", "fit_loaded_frames", "fit_sequence",
+           "NO_SIGNAL_DOLP", "check_camera_tilt", "elevation_curve", "fit_frame_files", "fit_loaded_frames", "fit_sequence",
            "parse_methods"]

@@ -31,7 +31,8 @@ MIN_FRAMES = 3
 def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, water: str | None = None,
                     bias_model: str | None = None, region=None,
                     sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, checkpoint=None,
-                    sun_track: str = "auto") -> LocateResult:
+                    sun_track: str = "auto", camera_tilt: tuple[float, float] | None = None,
+                    surface_tilt: tuple[float, float] | None = None) -> LocateResult:
     """Estimate where a sequence was recorded.
 
     Parameters
@@ -65,6 +66,16 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
         (:func:`inversion.sun_track.apply_sun_track`; a turning camera's
         track agrees with no basin and changes nothing). With ``region``
         given it only checks. ``'off'``: elevations alone.
+    camera_tilt : (float, float), optional
+        The camera's lean from the vertical τ and its azimuth b from the
+        camera heading (clockwise seen from above) [°], measured by an
+        inclinometer, under a level surface (``robust`` and ``fused`` only;
+        :func:`polargeo.elevation_curve.fit_sequence`). Without it the
+        camera is taken to look straight up.
+    surface_tilt : (float, float), optional
+        A camera along the vertical under a surface of known tilt
+        (t_x, t_y) [°] in the camera's frame (``robust`` and ``fused`` only;
+        what the renderer's tilted worlds are: ``bench/tilt.py``).
 
     Raises
     ------
@@ -84,7 +95,8 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
         raise ValueError(f"--correction calibrates the analytic curves; --method {method} has none to calibrate")
     corr = _load_correction(correction, water)
     seq, curve, est = elevation_curve(folder, method, correction=corr, water=water,
-                                      sigma_floor_deg=sigma_floor_deg, checkpoint=checkpoint, region=region)
+                                      sigma_floor_deg=sigma_floor_deg, checkpoint=checkpoint, region=region,
+                                      camera_tilt=camera_tilt, surface_tilt=surface_tilt)
     n_used = int(curve.used.sum())
     if n_used == 0:
         raise ValueError(f"{seq.root}: no frame carries a polarization signal (night, overcast or occluded "
@@ -123,7 +135,8 @@ def locate_sequence(folder, *, method: str = DEFAULT_METHOD, correction=None, wa
                         elevation_rmse_deg=rmse, correction=prov, source=str(seq.root),
                         calibration=calibrate_geolocation(geo, method=method), head=head,
                         notes=() if est is None else tuple(est.notes),
-                        checkpoint=None if est is None else est.checkpoint, sun_track=track)
+                        checkpoint=None if est is None else est.checkpoint, sun_track=track,
+                        camera_tilt=None if camera_tilt is None else tuple(map(float, camera_tilt)))
 
 
 def check_locate_options(*, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, region=None,

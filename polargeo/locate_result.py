@@ -26,6 +26,7 @@ class LocateResult:
     notes: tuple[str, ...] = ()     # what was done to the input (subsampling, resizing)
     checkpoint: str | None = None
     sun_track: dict | None = None   # inversion.sun_track.apply_sun_track's report (None: not checked)
+    camera_tilt: tuple[float, float] | None = None   # the measured (lean, azimuth) [°] the fit used
 
     @property
     def lat_deg(self) -> float:
@@ -71,6 +72,8 @@ class LocateResult:
             "nuisances": self.curve.nuisances, "notes": list(self.notes), "checkpoint": self.checkpoint,
             "curve_solver": None if self.head is None else {"lat": g.lat_deg, "lon": g.lon_deg},
             "sun_track": self.sun_track,
+            "camera_tilt": None if self.camera_tilt is None else {
+                "tilt_deg": float(self.camera_tilt[0]), "azimuth_deg": float(self.camera_tilt[1])},
         }
         return {"type": "Feature", "geometry": {"type": "Point", "coordinates": [self.lon_deg, self.lat_deg]},
                 "properties": props}

@@ -40,10 +40,17 @@ def locate(
     sun_track: str = typer.Option("auto", "--sun-track",
                                   help="auto: check the position against the sun's azimuth track the frames measured "
                                        "(a camera that does not turn) and re-solve in the basin it agrees with; off."),
+    camera_tilt: Optional[float] = typer.Option(
+        None, "--camera-tilt", help="The camera's measured lean from the vertical [°] (an inclinometer), under a "
+                                    "level surface; robust and fused only. Default: the camera looks straight up."),
+    camera_tilt_azimuth: float = typer.Option(
+        0.0, "--camera-tilt-azimuth", help="Toward which azimuth the camera leans, from its heading (image up), "
+                                           "clockwise seen from above [°]."),
 ) -> None:
     """Estimate latitude and longitude from a day of polarization frames and their UTC times."""
     from formats.atomic import check_output_file
     from polargeo.kernel_store import use_compilation_cache_folder
+    from polargeo.elevation_curve import check_camera_tilt
     from polargeo.locate import check_locate_options, locate_sequence, parse_methods, write_geojson
 
     # Every argument and the output path are checked before any file is read or fitted.
@@ -52,12 +59,16 @@ def locate(
         raise ValueError(f"--bias-model {bias_model!r}: choose none or cot")
     box = _region(region)
     check_locate_options(sigma_floor_deg=sigma_floor, region=box, sun_track=sun_track)
+    tilt = None if camera_tilt is None else (camera_tilt, camera_tilt_azimuth)
+    for m in methods:
+        check_camera_tilt(tilt, m in ("robust", "fused"))
     if out:
         check_output_file(out)
     use_compilation_cache_folder()      # traced kernels kept beside the JAX cache: a second call skips tracing
     results = [locate_sequence(sequence, method=m, correction=correction, water=water,
                                bias_model=None if bias_model == "none" else bias_model, region=box,
-                               sigma_floor_deg=sigma_floor, checkpoint=checkpoint, sun_track=sun_track)
+                               sigma_floor_deg=sigma_floor, checkpoint=checkpoint, sun_track=sun_track,
+                               camera_tilt=tilt)
                for m in methods]
     if out:
         write_geojson(out, results if len(results) > 1 else results[0])
