@@ -32,12 +32,23 @@ import sys
 import time
 from pathlib import Path
 
+import importlib.util
+
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[0] = str(ROOT)
 
-import coverage as cov  # noqa: E402  (bench/coverage.py: the worlds, days and renders)
+
+def _bench_coverage():
+    """bench/coverage.py (the worlds, days and renders), by path: ``coverage`` is also a PyPI package."""
+    spec = importlib.util.spec_from_file_location("bench_coverage", ROOT / "bench" / "coverage.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+cov = _bench_coverage()
 
 WORLDS = ("dev_tilted", "dev_coastal")
 
