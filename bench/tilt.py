@@ -17,11 +17,21 @@ The level development world ``dev_coastal`` is located the same way as a
 control (``told`` = tilt 0, the same fit). Days and renders are those of
 ``bench/coverage.py`` (its cache folder; missing ones are rendered).
 
+``cross-site`` does the same for the cross-site protocol's days (commit
+e1f674c's ``results/cross-site/report.json``: six sites, four days each,
+multiple scattering, waves, each day's world drawn from its site's prior):
+it re-renders them as ``polargeo evaluate`` does (checking that the level
+locate repeats the report's ``robust`` row), then locates each told the
+tilt its world drew. Also an oracle: it says how much of the cross-site
+error the surface tilt is, not what an estimator can do.
+
 Usage::
 
     nice python bench/tilt.py [CACHE_DIR] [N_DAYS]    # default out/coverage, 16 days per world
+    nice python bench/tilt.py cross-site [CACHE_DIR]  # default out/tilt_cross_site
 
-Writes ``results/tilt/report.json`` (rows, medians, the command and commit).
+Writes ``results/tilt/report.json`` or ``results/tilt/cross_site.json`` (rows,
+medians, the command and commit).
 """
 
 from __future__ import annotations
@@ -60,7 +70,55 @@ def _told_tilt(world: str) -> tuple[float, float]:
     return (tau * math.sin(a), tau * math.cos(a))
 
 
+def cross_site(argv: list[str]) -> int:
+    """The cross-site days level and told their drawn tilt (module docstring)."""
+    from formats import read_json, write_json
+    from polargeo.eval_sequences import RenderConfig, cross_site_specs, render_test_sequence, rendered_world
+    from polargeo.locate import locate_sequence
+    from polargeo.report import rich_progress
+    from polargeo.results import git_commit, shown_path
+
+    cache = Path(argv[0]) if argv else ROOT / "out" / "tilt_cross_site"
+    ref = read_json(ROOT / "results" / "cross-site" / "report.json")
+    st = ref["settings"]
+    config = RenderConfig(size=st["size"], spp=st["spp"], frames=st["frames"], max_depth=st["max_depth"],
+                          sky=st["sky"], fov_deg=st["fov_deg"], sensor=st["sensor"], seed=st["seed"])
+    reported = {r["sequence_id"]: r["error_km"] for r in ref["rows"] if r["estimator"] == "robust"}
+    specs = cross_site_specs(st["sites"], st["days"], seed=st["seed"])
+    rows = []
+    bar, tick = rich_progress("tilt", stderr=True)
+    with bar:
+        for i, spec in enumerate(specs):
+            folder = render_test_sequence(spec, cache, config)
+            w = rendered_world(spec)
+            a = math.radians(w.tilt_azimuth_deg - spec.heading_deg)
+            told = (w.tilt_deg * math.sin(a), w.tilt_deg * math.cos(a))
+            row = {"sequence_id": spec.sequence_id, "site": spec.site, "tilt_deg": round(w.tilt_deg, 3),
+                   "reported_robust_km": reported.get(spec.sequence_id)}
+            for mode, tilt in (("level", None), ("told", told)):
+                r = locate_sequence(folder, method="robust", surface_tilt=tilt)
+                row[mode] = round(float(r.error_km), 2)
+            rows.append(row)
+            tick("days", i, len(specs))
+    med = {m: float(np.median([r[m] for r in rows])) for m in ("level", "told")}
+    low = [r for r in rows if r["tilt_deg"] < 1.0]
+    rep = {"command": "python bench/tilt.py cross-site " + (shown_path(argv[0]) if argv else "out/tilt_cross_site"),
+           "commit": git_commit(), "reference": {"report": "results/cross-site/report.json", "git": ref["git"]},
+           "median_error_km": med, "median_error_km_tilt_below_1deg": {
+               m: float(np.median([r[m] for r in low])) if low else None for m in ("level", "told")},
+           "level_repeats_report": all(r["reported_robust_km"] is not None and abs(r["level"] - r["reported_robust_km"]) < 0.5
+                                       for r in rows), "rows": rows}
+    out = ROOT / "results" / "tilt" / "cross_site.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(out, rep)
+    print(json.dumps({k: rep[k] for k in ("median_error_km", "median_error_km_tilt_below_1deg", "level_repeats_report")},
+                     indent=1))
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if argv[:1] == ["cross-site"]:
+        return cross_site(argv[1:])
     from formats import write_json
     from polargeo.locate import locate_sequence
     from polargeo.report import rich_progress
