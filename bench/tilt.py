@@ -96,18 +96,23 @@ def cross_site(argv: list[str]) -> int:
             row = {"sequence_id": spec.sequence_id, "site": spec.site, "tilt_deg": round(w.tilt_deg, 3),
                    "reported_robust_km": reported.get(spec.sequence_id)}
             for mode, tilt in (("level", None), ("told", told)):
-                r = locate_sequence(folder, method="robust", surface_tilt=tilt)
-                row[mode] = round(float(r.error_km), 2)
+                try:
+                    r = locate_sequence(folder, method="robust", surface_tilt=tilt)
+                    row[mode] = round(float(r.error_km), 2)
+                except ValueError as exc:     # no signal or too few usable frames: unsolved, as in the report
+                    row[mode], row["error"] = None, str(exc).splitlines()[0]
             rows.append(row)
             tick("days", i, len(specs))
-    med = {m: float(np.median([r[m] for r in rows])) for m in ("level", "told")}
-    low = [r for r in rows if r["tilt_deg"] < 1.0]
+    rows_ok = [r for r in rows if r["level"] is not None and r["told"] is not None]
+    med = {m: float(np.median([r[m] for r in rows_ok])) for m in ("level", "told")}
+    low = [r for r in rows_ok if r["tilt_deg"] < 1.0]
     rep = {"command": "python bench/tilt.py cross-site " + (shown_path(argv[0]) if argv else "out/tilt_cross_site"),
            "commit": git_commit(), "reference": {"report": "results/cross-site/report.json", "git": ref["git"]},
            "median_error_km": med, "median_error_km_tilt_below_1deg": {
                m: float(np.median([r[m] for r in low])) if low else None for m in ("level", "told")},
-           "level_repeats_report": all(r["reported_robust_km"] is not None and abs(r["level"] - r["reported_robust_km"]) < 0.5
-                                       for r in rows), "rows": rows}
+           "n_solved": len(rows_ok), "n_days": len(rows),
+           "level_repeats_report": all((r["reported_robust_km"] is None) == (r["level"] is None) and (
+               r["level"] is None or abs(r["level"] - r["reported_robust_km"]) < 0.5) for r in rows), "rows": rows}
     out = ROOT / "results" / "tilt" / "cross_site.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, rep)
