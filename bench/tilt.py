@@ -29,6 +29,7 @@ Usage::
 
     nice python bench/tilt.py [CACHE_DIR] [N_DAYS]    # default out/coverage, 16 days per world
     nice python bench/tilt.py cross-site [CACHE_DIR]  # default out/tilt_cross_site
+    python bench/tilt.py --smoke                      # a tiny synthetic day, no render, nothing written
 
 Writes ``results/tilt/report.json`` or ``results/tilt/cross_site.json`` (rows,
 medians, the command and commit).
@@ -121,7 +122,38 @@ def cross_site(argv: list[str]) -> int:
     return 0
 
 
+def smoke() -> int:
+    """A tiny synthetic day under a tilted surface, level and told (no render, nothing written under results/)."""
+    import tempfile
+
+    import jax
+
+    from formats import write_sequence
+    from physics.ephemeris import sun_position
+    from physics.fisheye import FisheyeCamera
+    from physics.single_scattering import single_scattering_stokes_at
+    from physics.surface_tilt import in_tilted_frame
+    from polargeo.locate import locate_sequence
+    from render import sequence_times
+
+    tilts = {w: _told_tilt(w) for w in WORLDS}
+    assert abs(math.hypot(*tilts["dev_tilted"]) - 3.0) < 1e-9 and tilts["dev_coastal"] == (0.0, 0.0)
+    cam, lat, lon, tilt = FisheyeCamera.square(16), 20.0, -40.0, tilts["dev_tilted"]
+    utc, _, _ = sequence_times(lat, lon, "2025-03-20", 10, min_elevation_deg=10.0)
+    with jax.enable_x64(True):
+        el, az = (np.asarray(x) for x in sun_position(utc, lat, lon))
+        stokes = np.stack([np.asarray(in_tilted_frame(single_scattering_stokes_at, e, h, cam, tilt))
+                           for e, h in zip(el, az)]).astype(np.float32)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_sequence(Path(tmp) / "seq", stokes, utc, cam, truth={"lat": lat, "lon": lon})
+        told = locate_sequence(Path(tmp) / "seq", method="robust", surface_tilt=tilt)
+    print(json.dumps({"smoke": True, "told_tilt_error_km": round(float(told.error_km), 2), "tilts": tilts}))
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if "--smoke" in argv:
+        return smoke()
     if argv[:1] == ["cross-site"]:
         return cross_site(argv[1:])
     from formats import write_json
