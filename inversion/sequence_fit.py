@@ -141,9 +141,7 @@ def _sky_term(k, t):
 
 def combined_sky(t, sky):
     """The sky table's components summed with the weights of θ: [E, T, A, 1, 3] (a 4x cheaper lookup)."""
-    f, _, r, delta = (_bounded(jnp.asarray(t))[i] for i in range(4))
-    c = (1.0 - f) * (sky[..., 0, :] + delta * sky[..., 1, :]) + f * (sky[..., 2, :] + delta * sky[..., 3, :])
-    return (r * c)[..., None, :]
+    return _sky_term(sky, jnp.asarray(t))[..., None, :]
 
 
 @functools.lru_cache(maxsize=4)

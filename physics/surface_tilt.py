@@ -35,6 +35,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from physics.fisheye import pixel_polar
+from physics.single_scattering import _view_geometry
 from physics.stokes import rotate_linear_components
 
 
@@ -106,14 +107,14 @@ def pixels_in_surface_frame(zenith_deg, phi_deg, rotation):
     delta_deg : array [H, W]
         Δ = φ − φ′ + γ [°]: add it to the surface-frame image AoP to get the camera's.
     """
-    th, al = jnp.radians(zenith_deg), jnp.radians(jnp.asarray(phi_deg) - 90.0)
-    st, ct, sa, ca = jnp.sin(th), jnp.cos(th), jnp.sin(al), jnp.cos(al)
-    v = jnp.stack([st * sa, st * ca, ct], -1) @ rotation.T
-    e_theta = jnp.stack([ct * sa, ct * ca, -st], -1) @ rotation.T
-    e_alpha = jnp.stack([ca, -sa, jnp.zeros_like(sa)], -1) @ rotation.T
+    g = _view_geometry(jnp.asarray(zenith_deg), jnp.asarray(phi_deg))
+    v = jnp.stack(g.view, -1) @ rotation.T
+    e_theta = jnp.stack(g.e_theta, -1) @ rotation.T
+    # e_α = (cos α, −sin α, 0) with sin α = −cos φ, cos α = sin φ (:func:`_view_geometry`).
+    ph = jnp.radians(jnp.asarray(phi_deg))
+    e_alpha = jnp.stack([jnp.sin(ph), jnp.cos(ph), jnp.zeros_like(ph)], -1) @ rotation.T
     zen_s, az_s = _polar(v)
-    th2, al2 = jnp.radians(zen_s), jnp.radians(az_s)
-    e_theta_s = jnp.stack([jnp.cos(th2) * jnp.sin(al2), jnp.cos(th2) * jnp.cos(al2), -jnp.sin(th2)], -1)
+    e_theta_s = jnp.stack(_view_geometry(zen_s, az_s + 90.0).e_theta, -1)
     gamma = jnp.degrees(jnp.arctan2(jnp.sum(e_theta_s * e_alpha, -1), jnp.sum(e_theta_s * e_theta, -1)))
     phi_s = az_s + 90.0
     return zen_s, phi_s, jnp.asarray(phi_deg) - phi_s + gamma

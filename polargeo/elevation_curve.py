@@ -98,7 +98,7 @@ def fit_sequence(folder, *, sigma_floor_deg: float = DEFAULT_SIGMA_FLOOR_DEG, co
 
             options["surface_tilt"] = tuple(float(v) for v in surface_tilt_of_camera(*tilt))
         elif surface_tilt is not None:
-            options["surface_tilt"] = tuple(float(v) for v in surface_tilt)
+            options["surface_tilt"] = surface_tilt       # checked by the fit
         result = fit_robust(stokes, seq.camera, masks, **options)
         fit, nuisances = result.frames, dict(result.nuisances)
         if tilt is not None:
