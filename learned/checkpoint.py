@@ -10,9 +10,15 @@ A checkpoint named ``NAME`` is up to three files:
   per-parameter tensors; its hyper-parameters and step counters live in
   the JSON.
 
-Every file is written to a temporary name and renamed (atomic on POSIX),
-so a kill -9 at any moment leaves either the previous or the new
-checkpoint. Loading checks existence, parse, hash and config, and raises
+A save is a small two-phase commit, because renaming three files one by
+one is not atomic as a set: the tensor files are first written (each
+atomically) to staged names ``NAME.next.safetensors`` and
+``NAME.optim.next.safetensors``; then the JSON is written as
+``NAME.pending.json`` (the commit point); then the staged files and the
+JSON are renamed onto their final names. Reading a checkpoint first rolls
+forward a save that was killed after its commit point, so a kill -9 at
+any moment leaves either the previous or the new checkpoint, whole.
+Loading checks existence, parse, hash and config, and raises
 :class:`CheckpointError` (one line: file, problem, fix).
 """
 
@@ -20,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +47,15 @@ def _paths(path) -> tuple[Path, Path, Path]:
     p = Path(path)
     stem = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
     return stem.with_suffix(".safetensors"), stem.with_suffix(".json"), Path(str(stem) + ".optim.safetensors")
+
+
+def _staged(final: Path) -> Path:
+    """Where a save stages ``final`` before its commit: ``X.safetensors`` -> ``X.next.safetensors``."""
+    return final.with_name(final.name[: -len(".safetensors")] + ".next.safetensors")
+
+
+def _pending(j: Path) -> Path:
+    return j.with_name(j.name[: -len(".json")] + ".pending.json")
 
 
 def _sha256(path: Path) -> str:
@@ -72,26 +88,63 @@ def save_checkpoint(path, model: torch.nn.Module, *, optimizer: torch.optim.Opti
     """Write ``path`` (.safetensors + .json [+ .optim.safetensors]) atomically; returns the weights path."""
     w, j, o = _paths(path)
     w.parent.mkdir(parents=True, exist_ok=True)
+    _roll_forward(w, j, o)  # an earlier save killed after its commit point is finished first
     model = getattr(model, "module", model)  # unwrap DistributedDataParallel
     meta: dict[str, Any] = {"format": FORMAT, "model_config": model.cfg.to_dict()}
     if optimizer is not None:
         tensors, rest = _optimizer_split(optimizer)
-        _save_tensors(tensors, o)
-        meta["optimizer"] = {**rest, "sha256": _sha256(o)}
-    _save_tensors(dict(model.state_dict()), w)
-    meta["weights_sha256"] = _sha256(w)
+        _save_tensors(tensors, _staged(o))
+        meta["optimizer"] = {**rest, "sha256": _sha256(_staged(o))}
+    _save_tensors(dict(model.state_dict()), _staged(w))
+    meta["weights_sha256"] = _sha256(_staged(w))
     meta["n_parameters"] = int(sum(p.numel() for p in model.parameters()))
     if train_state is not None:
         meta["train"] = train_state
     if provenance is not None:
         meta["provenance"] = provenance
-    write_json(j, meta)
+    write_json(_pending(j), meta)  # the commit point
+    _roll_forward(w, j, o)
     return w
 
 
+def _roll_forward(w: Path, j: Path, o: Path) -> None:
+    """Finish a save whose pending JSON exists: rename its staged files, then the JSON, onto the final names.
+
+    Idempotent, so a kill during it is finished by the next read. Without
+    a pending JSON, staged files are leftovers of a save killed before its
+    commit point and are ignored (the next save overwrites them).
+    """
+    pending = _pending(j)
+    if not pending.is_file():
+        return
+    try:
+        meta = json.loads(pending.read_text())
+        want = {w: meta["weights_sha256"]}
+        if "optimizer" in meta:
+            want[o] = meta["optimizer"]["sha256"]
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise CheckpointError(pending, f"unfinished save not readable ({exc.__class__.__name__})",
+                              "delete it to keep the previous checkpoint") from None
+    for final, sha in want.items():
+        staged = _staged(final)
+        if staged.is_file() and _sha256(staged) == sha:
+            os.replace(staged, final)
+        elif not final.is_file() or _sha256(final) != sha:
+            raise CheckpointError(pending, f"unfinished save lacks {staged.name}",
+                                  "delete it to keep the previous checkpoint")
+    os.replace(pending, j)
+
+
+def has_checkpoint(path) -> bool:
+    """Whether ``path`` names a saved checkpoint, counting a save killed after its commit point."""
+    _, j, _ = _paths(path)
+    return j.is_file() or _pending(j).is_file()
+
+
 def read_meta(path) -> dict[str, Any]:
-    """The JSON sidecar of a checkpoint, checked against its weights file."""
-    w, j, _ = _paths(path)
+    """The JSON sidecar of a checkpoint, checked against its weights file (a killed save is finished first)."""
+    w, j, o = _paths(path)
+    _roll_forward(w, j, o)
     for f, what in ((j, "checkpoint config"), (w, "checkpoint weights")):
         if not f.is_file():
             raise CheckpointError(f, f"{what} not found", "give an existing checkpoint (NAME.safetensors + NAME.json)")
@@ -181,4 +234,4 @@ def load_optimizer_state(path, optimizer: torch.optim.Optimizer, meta: dict[str,
     optimizer.load_state_dict({"state": state, "param_groups": info["param_groups"]})
 
 
-__all__ = ["CheckpointError", "excluded_sites", "save_checkpoint", "load_checkpoint", "load_optimizer_state", "read_meta", "FORMAT"]
+__all__ = ["CheckpointError", "excluded_sites", "has_checkpoint", "save_checkpoint", "load_checkpoint", "load_optimizer_state", "read_meta", "FORMAT"]

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from learned.checkpoint import CheckpointError, load_checkpoint, load_optimizer_state, read_meta, save_checkpoint
+from learned.checkpoint import CheckpointError, has_checkpoint, load_checkpoint, load_optimizer_state, read_meta, save_checkpoint
 from learned.data import SequenceDataset, collate, to_sample
 from learned.model import PolarTransformer, PolarTransformerConfig, polar_loss
 
@@ -234,7 +234,7 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
     last = out / "last"
     torch.manual_seed(cfg.seed)
     start, wall0 = 0, 0.0
-    if (out / "last.json").exists():
+    if has_checkpoint(last):
         model, meta = load_checkpoint(last, expect_config=model_cfg)
         start, wall0 = int(meta["train"]["step"]), float(meta["train"].get("wall_s", 0.0))
     elif cfg.init:

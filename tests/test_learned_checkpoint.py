@@ -88,3 +88,60 @@ def test_missing_and_corrupt_checkpoints_are_refused(tmp_path):
     (tmp_path / "m.json").write_text(json.dumps({"format": "something else"}))
     with pytest.raises(CheckpointError, match="not a polargeo"):
         read_meta(tmp_path / "m")
+
+
+class _Killed(BaseException):
+    """Stands for kill -9: not an Exception, so no handler in the save path catches it."""
+
+
+def test_a_save_killed_at_any_rename_leaves_the_old_or_the_new_checkpoint_whole(tmp_path, monkeypatch):
+    """Stop a resume save at each of its file renames in turn; the next load gets one generation, whole.
+
+    Renaming weights, optimizer state and JSON one by one is not atomic as a
+    set (a kill between two renames once left new optimizer state beside an
+    old JSON, and resuming refused it); the save's pending JSON makes it so.
+    """
+    import os
+
+    cfg = PolarTransformerConfig(**TINY)
+    models = []
+    for seed in (3, 4):
+        torch.manual_seed(seed)
+        m = PolarTransformer(cfg)
+        opt = torch.optim.AdamW(m.parameters(), lr=1e-3)
+        _step(m, opt, _batch(cfg, seed))
+        models.append((m, opt))
+    real_replace = os.replace
+    outcomes = []
+    for k in range(1, 20):
+        d = tmp_path / f"kill_at_{k}"
+        save_checkpoint(d / "last", models[0][0], optimizer=models[0][1], train_state={"step": 1})
+        calls = {"n": 0}
+
+        def replace(a, b, _k=k):
+            calls["n"] += 1
+            if calls["n"] == _k:
+                raise _Killed
+            real_replace(a, b)
+
+        monkeypatch.setattr(os, "replace", replace)
+        try:
+            save_checkpoint(d / "last", models[1][0], optimizer=models[1][1], train_state={"step": 2})
+            finished = True
+        except _Killed:
+            finished = False
+        monkeypatch.setattr(os, "replace", real_replace)
+        back, meta = load_checkpoint(d / "last")
+        gen = meta["train"]["step"] - 1
+        for a, b in zip(models[gen][0].state_dict().values(), back.state_dict().values()):
+            assert torch.equal(a, b), (k, gen)
+        opt_b = torch.optim.AdamW(back.parameters(), lr=1e-3)
+        load_optimizer_state(d / "last", opt_b, meta)
+        want, got = models[gen][1].state_dict()["state"], opt_b.state_dict()["state"]
+        assert want.keys() == got.keys()
+        for pid in want:
+            assert torch.equal(want[pid]["exp_avg"], got[pid]["exp_avg"]), (k, gen, pid)
+        outcomes.append(gen)
+        if finished:
+            break
+    assert finished and outcomes[0] == 0 and outcomes[-1] == 1 and len(outcomes) >= 4, outcomes
