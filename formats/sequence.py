@@ -182,8 +182,9 @@ def write_sequence(folder: str | os.PathLike, stokes: np.ndarray, utc, camera: F
                    masks: np.ndarray | None = None) -> Path:
     """Write a whole sequence folder (frames + ``sequence.json``).
 
-    Frames go to ``frames/NNNN.exr``; ``sequence.json`` is written last, so
-    a folder without it is an incomplete sequence, never a wrong one.
+    Frames go to ``frames/NNNN.exr``; an existing ``sequence.json`` is
+    removed first and the new one written last, so a folder without it is
+    an incomplete sequence, never a wrong one (even when a rewrite is killed).
     """
     folder = Path(folder)
     s = np.asarray(stokes)
@@ -194,6 +195,8 @@ def write_sequence(folder: str | os.PathLike, stokes: np.ndarray, utc, camera: F
         (folder / "frames").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OSError(f"{folder}: cannot create the sequence folder ({exc.strerror})") from None
+    # An older sequence.json here would describe a mix of its frames and these until the new one is written.
+    (folder / SEQUENCE_FILE).unlink(missing_ok=True)
     files = []
     for i in range(len(s)):
         name = frame_filename(i)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import os
 import time
@@ -185,32 +186,55 @@ def weights_digest(model: torch.nn.Module) -> str:
     return h.hexdigest()
 
 
+_LOG_FIELDS = ["step", "lr", "loss", "elev_mse", "nll", "geo", "seq_per_s", "val_rmse_deg", "val_median_km",
+               "wall_s"]
+
+
 def _log_row(path: Path, row: dict) -> None:
-    new = not path.exists()
+    new = not path.exists() or path.stat().st_size == 0   # a kill can leave the file created but empty
     with open(path, "a", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["step", "lr", "loss", "elev_mse", "nll", "geo", "seq_per_s",
-                                          "val_rmse_deg", "val_median_km", "wall_s"])
+        w = csv.DictWriter(f, fieldnames=_LOG_FIELDS)
         if new:
             w.writeheader()
         w.writerow({k: row.get(k, "") for k in w.fieldnames})
 
 
 def _truncate_log(path: Path, step: int) -> None:
-    """Drop the log rows after ``step`` (a killed run logged steps its resumed run repeats)."""
+    """Keep the log rows up to ``step``, the last checkpoint: the rows a killed run logged after it are
+    the steps its resumed run repeats (with ``step`` 0, every row: a run killed before its first
+    checkpoint starts over). A row torn by the kill is dropped too."""
     if not path.is_file():
         return
     from formats import write_text
 
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    if len(rows) > 1:
-        keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
-        if len(keep) < len(rows):
-            import io
+    body = rows[1:] if rows[:1] == [_LOG_FIELDS] else rows
+    keep = [_LOG_FIELDS] + [r for r in body if len(r) == len(_LOG_FIELDS) and (k := _row_step(r)) is not None
+                            and k <= step]
+    if keep != rows:
+        import io
 
-            buf = io.StringIO()
-            csv.writer(buf).writerows(keep)
-            write_text(path, buf.getvalue())
+        buf = io.StringIO()
+        csv.writer(buf).writerows(keep)
+        write_text(path, buf.getvalue())
+
+
+def _row_step(row: list[str]) -> int | None:
+    try:
+        return int(float(row[0]))
+    except ValueError:
+        return None
+
+
+def _finished_summary(out: Path, step: int, model: torch.nn.Module) -> dict | None:
+    """``OUT/summary.json`` if it is this run's, finished at ``step`` with these weights; else None."""
+    try:
+        summary = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(summary, dict) and summary.get("steps") == step and has_checkpoint(out / "final")
+    return summary if ok and summary.get("weights_digest") == weights_digest(model) else None
 
 
 def _progress(enabled: bool):
@@ -246,6 +270,10 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     if meta is not None and start > 0:
         load_optimizer_state(last, opt, meta)
+    if start >= cfg.steps and (done := _finished_summary(out, start, model)) is not None:
+        if world > 1:
+            dist.barrier()
+        return done   # a rerun of a finished run: final (and any calibration added to it) stays as it is
     net = DDP(model) if world > 1 else model
 
     # Validation: the same set whatever the start. Training: the stream of each checkpoint segment
@@ -262,16 +290,20 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
             multiprocessing_context="spawn" if cfg.num_workers > 0 else None))
 
     val = validation_set(val_stream, model_cfg.seq_len, cfg.val_sequences) if rank == 0 and cfg.val_sequences else []
-    if rank == 0 and start > 0:
+    if rank == 0:
         _truncate_log(out / "log.csv", start)
 
     def checkpoint(step: int, wall: float):
         if rank == 0:
             save_checkpoint(last, model, optimizer=opt,
-                            train_state={"step": step, "wall_s": wall, "config": dataclasses.asdict(cfg)},
+                            train_state={"step": step, "wall_s": wall, "config": dataclasses.asdict(cfg),
+                                         "metrics": metrics},
                             provenance=provenance)
 
-    t_start, seen, tick, metrics = time.time(), 0, time.time(), {}
+    # The last validation metrics travel in the checkpoint: a run resumed after the last validation
+    # still reports them.
+    metrics = dict((meta or {}).get("train", {}).get("metrics", {})) if start > 0 else {}
+    t_start, seen, tick = time.time(), 0, time.time()
     step = start
     with _progress(progress and rank == 0) as bar:
         task = bar.add_task("train", total=cfg.steps, completed=start, info="")

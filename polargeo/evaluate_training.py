@@ -25,7 +25,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Sequence
 
-from formats import MissingFileError
+from formats import InputError, MissingFileError
 from polargeo.eval_sequences import EVAL_SEED
 
 __all__ = ["SAME_SITE_TRAINING", "SMALL_MODEL", "SMALL_TRAINING", "checkpoint_excluded_sites", "checkpoint_list",
@@ -77,18 +77,36 @@ def train_excluding(site: str, libraries: Sequence[str | Path], cache: str | Pat
     _check_libraries(libraries, "training a model without a test site")
     out = Path(cache) / "checkpoints" / f"without_{site}"
     final = out / "final.safetensors"
-    if final.is_file() and site in checkpoint_excluded_sites(final):
-        _calibrate(final, libraries)
-        return final
     opts = dict(SMALL_TRAINING, seed=int(seed))
     if steps is not None:
         opts["steps"] = int(steps)
+    _check_trained_as(out, opts)
+    if final.is_file() and site in checkpoint_excluded_sites(final):
+        _calibrate(final, libraries)
+        return final
     run_training(str(out), model_overrides=dict(SMALL_MODEL),
                  data={"source": "synth", "libraries": [str(p) for p in libraries], "exclude_sites": [site],
                        "val_sites": []},
                  train_options=opts, command=f"polargeo evaluate --train-missing (without {site})", progress=progress)
     _calibrate(final, libraries)
     return final
+
+
+def _check_trained_as(out: Path, opts: dict) -> None:
+    """Refuse a cached training folder (finished or not) made with other steps or seed than ``opts``.
+
+    Reusing it would serve (or resume into) a model this evaluation did not ask for.
+    """
+    from learned.checkpoint import has_checkpoint, read_meta
+
+    stem = next((out / n for n in ("final", "last") if has_checkpoint(out / n)), None)
+    if stem is None:
+        return
+    had = read_meta(stem).get("train", {}).get("config", {})
+    diff = [f"{k} {had.get(k)!r} there vs {opts[k]!r} asked" for k in ("steps", "seed") if had.get(k) != opts[k]]
+    if diff:
+        raise InputError(out, f"cached training made with other settings ({', '.join(diff)})",
+                         "delete that folder to retrain, or pass the settings it was made with")
 
 
 def _calibrate(final: Path, libraries, n: int = 32) -> None:
@@ -134,15 +152,16 @@ def train_same_site(site: str, libraries: Sequence[str | Path], cache: str | Pat
     tag = hashlib.sha256(w.read_bytes()).hexdigest()[:8] if w.is_file() else "init"
     out = Path(cache) / "checkpoints" / f"same_site_{site}_{int(round(100 * split))}_{tag}"
     final = out / "final.safetensors"
+    opts = dict(SAME_SITE_TRAINING, seed=int(seed), init=str(init))
+    if steps is not None:
+        opts["steps"] = int(steps)
+    _check_trained_as(out, opts)
     if final.is_file():
         _calibrate(final, [out.parent / f"{out.name}.h5"], calibration_sequences)
         return final
     subset = out.parent / f"{out.name}.h5"
     if not subset.is_file():
         write_site_subset(libraries, site, subset, before=before)
-    opts = dict(SAME_SITE_TRAINING, seed=int(seed), init=str(init))
-    if steps is not None:
-        opts["steps"] = int(steps)
     run_training(str(out), data={"source": "synth", "libraries": [str(subset)], "exclude_sites": [], "val_sites": []},
                  train_options=opts, progress=progress,
                  command=f"polargeo evaluate --protocol same-site --train-missing ((a) {site} before {before})")

@@ -117,7 +117,7 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
         The ``sequence.json`` written.
     """
     from physics.fisheye import FisheyeCamera
-    from formats import frame_filename, read_frame, write_frame, write_sequence_json
+    from formats import SEQUENCE_FILE, frame_filename, read_frame, write_frame, write_sequence_json
 
     folder = Path(folder)
     times, el, az = sequence_times(lat, lon, day, n_frames, surface_tilt_deg=surface_tilt_deg)
@@ -147,6 +147,8 @@ def render_sequence(folder: str | os.PathLike, *, lat: float, lon: float, day: s
                 except (OSError, ValueError):
                     skipped = False
             if not skipped:
+                # The folder's old sequence.json would describe a mix of old and new frames if this is killed.
+                (folder / SEQUENCE_FILE).unlink(missing_ok=True)
                 stokes, attrs = render_frame(float(e), float(a), seed=seed + i, **settings)
                 attrs.update(utc=t, lat=float(lat), lon=float(lon))
                 write_frame(path, stokes, attrs)

@@ -14,8 +14,9 @@ and fits:
 Each sequence is located from the old uncorrected frame fit and from the
 new sequence fit (no water given, no correction); the km error (WGS84
 geodesic) and the elevation RMSE against the ephemeris are scored after the
-estimate from the sequence's truth. Results: ``results/robust_analytic/report.json``
-(atomic write).
+estimate from the sequence's truth. Results: ``results/robust_analytic/report.json``,
+written once when every sequence is done (``complete``, ``n_expected``);
+until then the rows so far are in ``WORK_DIR/report.partial.json``.
 
 Usage::
 
@@ -28,7 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,7 +37,10 @@ import numpy as np
 
 sys.path[0] = str(Path(__file__).resolve().parents[1])
 
+from polargeo.results import git_commit  # noqa: E402
 from scripts.robust_dev import evaluate_folder  # noqa: E402
+
+RESULT = Path(__file__).resolve().parents[1] / "results/robust_analytic/report.json"
 
 RESERVED = ((10.0, 100.0), (-45.0, 170.0), (60.0, 10.0), (-20.0, -45.0))
 VARIANT_DAY = "2025-09-10"
@@ -124,15 +127,21 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
                                "worst_km": float(np.max([x["error_km"] for x in ok])) if ok else None,
                                "median_elevation_rmse_deg": float(np.median([x["elevation_rmse_deg"] for x in ok]))
                                if ok else None, "n": len(sel), "failed": len(sel) - len(ok)}
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-        report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": commit,
+        report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": git_commit()["commit"],
                   "old": "inversion.frame_fit.fit_frames (uncorrected single scattering)",
-                  "new": "inversion.sequence_fit.fit_sequence (defaults)", "rows": rows, "aggregates": agg}
-        if not smoke:
-            write_json(Path(__file__).resolve().parents[1] / "results/robust_analytic/report.json", report)
+                  "new": "inversion.sequence_fit.fit_sequence (defaults)", "n_expected": len(todo),
+                  "complete": len(rows) == len(todo), "rows": rows, "aggregates": agg}
+        # Progress goes to the work folder; results/ gets the report once, whole (a stopped run's
+        # partial report would read as the final one).
+        write_json(work / "report.partial.json", report)
     if rows:
         print(json.dumps(agg, indent=1))
+    if rows and report["complete"] and not smoke:
+        write_json(RESULT, report)
+        print(f"wrote {RESULT}")
+    elif not smoke:
+        print(f"{len(rows)} of {len(todo)} sequences done: {RESULT} not written (progress in "
+              f"{work / 'report.partial.json'})")
 
 
 if __name__ == "__main__":

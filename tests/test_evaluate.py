@@ -232,3 +232,9 @@ def test_same_site_a_fine_tunes_on_the_sites_first_85_percent_only(ckpt, ohrid_l
     (subset,) = meta["provenance"]["data"]["libraries"]
     days = np.unique(Library(subset).meta["utc_s"] // 86400).astype("int64").astype("datetime64[D]")
     assert [str(d) for d in days] == ["2025-07-10"]                  # nothing from the test part
+    # A cached model trained with other settings is refused, not served (it was, whatever the steps).
+    from polargeo.evaluate_training import train_same_site
+
+    with pytest.raises(InputError, match="steps 2 there vs 3 asked"):
+        train_same_site("lake_ohrid", [ohrid_library], tmp_path / "cache", ckpt, steps=3)
+    assert train_same_site("lake_ohrid", [ohrid_library], tmp_path / "cache", ckpt, steps=2) == final

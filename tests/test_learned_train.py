@@ -154,3 +154,45 @@ def test_the_ablation_table_trains_and_scores_every_switch(tmp_path, library):  
     assert set(ABLATIONS) == {"full", "no_day_of_year", "relative_attention", "no_trajectory_dropout",
                               "mlp_point_head", "no_encoder", "samples_128"}
     assert "| samples_128 | 2 |" in (tmp_path / "abl" / "report.md").read_text()
+
+
+def _log_steps(out: Path) -> list[int]:
+    rows = (out / "log.csv").read_text().splitlines()
+    assert rows[0].startswith("step,"), rows[:1]
+    return [int(float(r.split(",")[0])) for r in rows[1:]]
+
+
+def test_a_run_killed_before_its_first_checkpoint_logs_each_step_once(tmp_path):
+    """A kill before the first checkpoint leaves log rows but no checkpoint: the rerun starts over
+    and must drop them (it once appended steps 1, 2 again after the killed run's 1, 2)."""
+    out = tmp_path / "run"
+    out.mkdir()
+    opts = dict(steps=4, batch_size=1, warmup_steps=1, val_sequences=0, log_every=1, ckpt_every=4)
+    (out / "log.csv").write_text("step,lr,loss,elev_mse,nll,geo,seq_per_s,val_rmse_deg,val_median_km,wall_s\n"
+                                 "1,0.1,9,9,9,9,1,,,1\n2,0.1,9,9,9,9,1,,,2\n3,0.1,9")  # the last row torn
+    run_training(out, model_overrides=TINY, progress=False, data=FACTORY, train_options=opts)
+    assert _log_steps(out) == [1, 2, 3, 4]
+    assert "9,9,9" not in (out / "log.csv").read_text()
+    (out / "log.csv").write_text("")            # a kill right after the file was created: header still written
+    (out / "last.json").unlink()
+    run_training(out, model_overrides=TINY, progress=False, data=FACTORY, train_options=opts)
+    assert _log_steps(out) == [1, 2, 3, 4]
+
+
+def test_rerunning_a_finished_run_keeps_its_metrics_and_final_checkpoint(tmp_path):
+    """A finished run rerun (a killed table's rerun does this) returns its summary, validation metrics
+    included, and leaves final.json (and what calibration added to it) untouched; killed between
+    final and summary, the rerun restores the metrics from the last checkpoint."""
+    out = tmp_path / "run"
+    opts = dict(steps=2, batch_size=1, warmup_steps=1, val_sequences=2, val_every=2, ckpt_every=2)
+    first = run_training(out, model_overrides=TINY, progress=False, data=FACTORY, train_options=opts)
+    assert "val_rmse_deg" in first
+    final = out / "final.json"
+    meta = json.loads(final.read_text())
+    final.write_text(json.dumps({**meta, "sigma_calibration": {"scale": 1.5}}))  # as calibrate-sigma adds
+    before = final.read_bytes()
+    again = run_training(out, model_overrides=TINY, progress=False, data=FACTORY, train_options=opts)
+    assert again == first and final.read_bytes() == before
+    (out / "summary.json").unlink()
+    third = run_training(out, model_overrides=TINY, progress=False, data=FACTORY, train_options=opts)
+    assert third["val_rmse_deg"] == first["val_rmse_deg"] and third["weights_digest"] == first["weights_digest"]

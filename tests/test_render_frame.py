@@ -208,3 +208,55 @@ def test_resume_keeps_only_frames_rendered_for_the_same_request(tmp_path):
     again = read_frame(tmp_path / "s" / "frames" / "0000.exr")
     assert first.attrs["water"] == "clear" and again.attrs["water"] == "turbid"
     assert len(read_sequence(tmp_path / "s")) == 3
+
+
+def test_a_rerender_stopped_midway_leaves_no_sequence_json(tmp_path):
+    """A re-render with other settings into a finished folder, stopped after its first new frame, must
+    not leave the old sequence.json: it would list a mix of new and old frames (with the old times)
+    as a complete sequence. Seen by a review that killed a March folder re-rendered as June."""
+    import pytest
+
+    from formats import read_sequence
+    from render import render_sequence
+
+    kw = dict(lat=41.1, lon=20.8, n_frames=3, size=16, spp=2, water="clear")
+    render_sequence(tmp_path / "s", day="2025-03-20", **kw)
+    assert len(read_sequence(tmp_path / "s")) == 3
+
+    def stop_after_first(i, n, skipped):
+        if i == 0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        render_sequence(tmp_path / "s", day="2025-06-21", progress=stop_after_first, **kw)
+    assert not (tmp_path / "s" / "sequence.json").exists()
+    with pytest.raises((OSError, ValueError)):
+        read_sequence(tmp_path / "s")
+    render_sequence(tmp_path / "s", day="2025-06-21", **kw)               # the rerun completes it
+    assert str(read_sequence(tmp_path / "s").utc[0]).startswith("2025-06")
+
+
+def test_write_sequence_stopped_midway_leaves_no_sequence_json(tmp_path, monkeypatch):
+    import pytest
+
+    import formats.sequence as fs
+    from formats import write_sequence
+    from physics.fisheye import FisheyeCamera
+
+    cam = FisheyeCamera.square(8)
+    s = np.zeros((3, 8, 8, 4), np.float32)
+    s[..., 0] = 1.0
+    utc = ["2025-03-20T10:00:00Z", "2025-03-20T11:00:00Z", "2025-03-20T12:00:00Z"]
+    write_sequence(tmp_path / "s", s, utc, cam)
+    real, calls = fs.write_frame, []
+
+    def fail_second(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError("disk full")
+        return real(*a, **k)
+
+    monkeypatch.setattr(fs, "write_frame", fail_second)
+    with pytest.raises(OSError):
+        write_sequence(tmp_path / "s", s, [u.replace("03-20", "06-21") for u in utc], cam)
+    assert not (tmp_path / "s" / fs.SEQUENCE_FILE).exists()
