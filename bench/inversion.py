@@ -146,7 +146,8 @@ def bench_solver(repeat, n_seq):
 
 
 #: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP).
-SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7}
+SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7,
+                       "direct_sky": 2.0}
 SYNTHETIC_PLACE = (24.66, -81.45, "2025-12-20")
 
 
@@ -155,10 +156,9 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     import jax.numpy as jnp
 
     from formats import read_sequence, write_sequence
-    from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded
+    from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, sky_table
     from physics import add_shot_noise
     from physics.fisheye import FisheyeCamera
-    from physics.skylight import skylight_table
 
     folder = Path(folder)
     try:
@@ -173,7 +173,7 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     cam = FisheyeCamera.square(size)
     model = RobustModel()
     margs = (jnp.asarray(_unbounded([SYNTHETIC_NUISANCES[k] for k in NUISANCES])),
-             jnp.asarray(skylight_table(model.n_water).values))
+             jnp.asarray(sky_table(model.n_water)))
     s = np.stack([np.asarray(model.stokes(float(a), float(b), cam, margs)) for a, b in zip(e, heading)])
     s = np.concatenate([s, np.zeros(s.shape[:-1] + (1,))], axis=-1)
     s = add_shot_noise(s, 2000.0, np.random.default_rng(seed)).astype(np.float32)

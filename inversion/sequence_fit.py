@@ -11,13 +11,16 @@ the light that a real water and sky add to it, each a physics term:
   and scattered once (:mod:`physics.skylight`), weighted by the sky ratio
   r = πL/E_sun (its unpolarized part stands for an overcast sky and for the
   diffuse, multiply scattered light: both send an azimuthally symmetric
-  pattern).
+  pattern);
+* the sky seen directly through Snell's window (:mod:`physics.direct_skylight`),
+  the same sky refracted straight to the camera, weighted by w: in clear,
+  shallow water it outshines everything scattered inside the window.
 
 Modelled Stokes (S1, S2) per pixel::
 
-    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h)
+    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h) + w·(D₀ + δ D_δ)(e, h)
 
-Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ). The fit
+Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w). The fit
 starts from today's pure-water frame fit (grid search, two starts) and
 alternates (block coordinate descent, each block an optimistix
 Levenberg–Marquardt with ``throw=False``): frames given θ (the vmapped,
@@ -38,7 +41,14 @@ a logistic map and a weak pull toward a centre):
 * p_max ∈ [0.1, 0.9], centre 0.5 — the maximum particle DoLP (Voss & Fry 1984);
 * r ∈ [0, 2], centre 0.15 — clear skies give πL/E ≈ 0.1–0.2, overcast
   much more (Iqbal 1983); also absorbs multiply scattered light;
-* δ ∈ [0, 1], centre 0.6 — clear-sky maximum DoLP 0.6–0.8 (Coulson 1988).
+* δ ∈ [0, 1], centre 0.6 — clear-sky maximum DoLP 0.6–0.8 (Coulson 1988);
+* w ∈ [0, 5], centre 0.5 — the direct sky against the sun term (which is
+  per unit scattering coefficient and path): w ≈ r·exp(−c·d)/(b·ℓ), ℓ the
+  scattering path ≈ (1 − exp(−c·d))/c; ≈ 0.55 for a clear lake 1 m deep
+  (c = 0.4, b = 0.22 m⁻¹, r = 0.15), ≈ 0.002 for coastal water 2 m deep
+  (c = 2.4, b = 2.0 m⁻¹). It is not tied to r: the fit drives r toward 0
+  in waters whose scattered sky it cannot place, and a direct sky tied to
+  r would vanish with it.
 
 References
 ----------
@@ -68,6 +78,7 @@ from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_
                                     _unit_aop, central_difference_jvp, jitted_least_squares, run_kernel,
                                     with_tangent_map)
 from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
+from physics.direct_skylight import direct_skylight_table
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
@@ -76,10 +87,11 @@ from physics.surface_tilt import in_tilted_frame, sun_in_surface_frame, surface_
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
-NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max")
+NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky")
 BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
-          "sky_dolp_max": (0.0, 1.0)}
-PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6}
+          "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0)}
+PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6,
+                "direct_sky": 0.5}
 PRIOR_LOGIT_SIGMA = 2.0
 #: Alternation rounds (frames | nuisances) after the first frame fit.
 DEFAULT_ROUNDS = 2
@@ -135,8 +147,9 @@ def _sky_term(k, t):
     """The sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
     if k.shape[-2] == 1:
         return k[..., 0, :]
-    f, _, r, delta = (_bounded(t)[i] for i in range(4))
-    return r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
+    f, _, r, delta, w = (_bounded(t)[i] for i in range(5))
+    return (r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
+            + w * (k[..., 4, :] + delta * k[..., 5, :]))
 
 
 def combined_sky(t, sky):
@@ -147,7 +160,12 @@ def combined_sky(t, sky):
 @functools.lru_cache(maxsize=4)
 def _sky_values(n_water: float, x64: bool) -> np.ndarray:
     """The skylight table's values [E, T, A, 4, 3], kept between processes (its quadrature takes seconds)."""
-    return cached_array("skylight_table", (n_water, x64), lambda: skylight_table(n_water).values)
+    return cached_array("skylight_table", (n_water, x64), lambda: sky_table(n_water))
+
+
+def sky_table(n_water: float = N_WATER) -> np.ndarray:
+    """The model's sky components [E, T, A, 6, 3]: scattered (δ = 0, ∂/∂δ) × (molecules, particles), then direct."""
+    return np.concatenate([skylight_table(n_water).values, direct_skylight_table(n_water).values], axis=-2)
 
 
 #: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).
@@ -200,20 +218,22 @@ class SequenceFit:
 
 
 def _joint_residuals(camera, model, loss):
-    """Residuals of the joint problem z = (θ [4], y₁ … y_N [N, 2]) with a block-sparse central-difference JVP.
+    """Residuals of the joint problem z = (θ [P], y₁ … y_N [N, 2]) with a block-sparse central-difference JVP.
 
     Frame i's residuals depend on y_i and θ only, so the Jacobian is computed
-    per frame (12 model evaluations: ±ε on 2 + 4 coordinates) instead of
-    densely over all 4 + 2N coordinates; under ``jax.linearize`` (what the
+    per frame (2·(2 + P) model evaluations: ±ε on each coordinate) instead of
+    densely over all P + 2N coordinates; under ``jax.linearize`` (what the
     optimistix solver does) it is computed once per step and the tangent map
     is a contraction.
     """
+    P = len(NUISANCES)
+
     def frame_res(yi, t, ui, wi, si, sky):
         u_m, _ = model.unit(_elevation_of(yi[0]), yi[1], camera, (t, sky))
         return _pixel_residuals(u_m, ui, wi, si, loss).reshape(-1)
 
     def split(z, n):
-        return z[:4], z[4:].reshape(n, 2)
+        return z[:P], z[P:].reshape(n, 2)
 
     def primal(z, args):
         u_obs, w, scale, sky, t0 = args
@@ -227,15 +247,15 @@ def _joint_residuals(camera, model, loss):
         t, y = split(z, n)
         dt, dy = split(dz, n)
         eps = 1e-5 if z.dtype == jnp.float64 else 3e-3
-        basis = jnp.eye(6, dtype=z.dtype) * eps                        # (y0, y1, t0..t3)
+        basis = jnp.eye(2 + P, dtype=z.dtype) * eps                    # (y0, y1, t_1..t_P)
 
         def frame_jac(yi, ui, wi, si):
             pts = jnp.concatenate([basis, -basis])
             vals = jax.vmap(lambda d: frame_res(yi + d[:2], t + d[2:], ui, wi, si, sky))(pts)
-            return (vals[:6] - vals[6:]) / (2.0 * eps)                 # [6, 2P]
+            return (vals[:2 + P] - vals[2 + P:]) / (2.0 * eps)         # [2 + P, 2·pixels]
 
-        jac = jax.vmap(frame_jac)(y, u_obs, w, scale)                  # [N, 6, 2P]
-        d = jnp.concatenate([dy, jnp.broadcast_to(dt, (n, 4))], axis=1)  # [N, 6]
+        jac = jax.vmap(frame_jac)(y, u_obs, w, scale)                  # [N, 2 + P, 2·pixels]
+        d = jnp.concatenate([dy, jnp.broadcast_to(dt, (n, P))], axis=1)  # [N, 2 + P]
         out = jnp.einsum("nk,nkp->np", d, jac).reshape(-1)
         return jnp.concatenate([out, dt / PRIOR_LOGIT_SIGMA])
 
@@ -282,7 +302,7 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
         value, cost, ok = cached_call("joint_nuisances", (cam_b, model, loss, int(max_steps)),
                                       _joint_solver(cam_b, model, loss, int(max_steps)), z,
                                       (u_obs, w, scale, sky, t0))
-        value = value[:4]
+        value = value[:len(NUISANCES)]
     else:
         value, cost, ok = cached_call("nuisances", (cam_b, model, loss, int(max_steps)),
                                       _alternate_solver(cam_b, model, loss, int(max_steps)),
@@ -386,4 +406,5 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
     return SequenceFit(frame_fit_result(out, cam_b), fitted, history, model.surface_tilt)
 
 
-__all__ = ["BOUNDS", "MAX_TILT_DEG", "NUISANCES", "PRIOR_CENTRE", "RobustModel", "SequenceFit", "fit_sequence"]
+__all__ = ["BOUNDS", "MAX_TILT_DEG", "NUISANCES", "PRIOR_CENTRE", "RobustModel", "SequenceFit", "fit_sequence",
+           "sky_table"]

@@ -195,17 +195,45 @@ def skylight_sources(sun_elevation_deg, dolp_max, n_water: float = N_WATER, sun_
     d_w, d_a, wt, ta = quadrature if quadrature is not None else window_quadrature(n_water)
     sw = tuple(jnp.asarray(d_w[:, i]) for i in range(3))
     sa = tuple(jnp.asarray(d_a[:, i]) for i in range(3))
+    e_s, e_p_w, s_w = transmitted_sky_stokes(sw, sa, ta, sun_elevation_deg, sun_heading_deg, dolp_max, n_water)
+    return sw, e_s, e_p_w, s_w, jnp.asarray(wt)
+
+
+def transmitted_sky_stokes(to_source_water, to_source_air, theta_air_deg, sun_elevation_deg, sun_heading_deg,
+                           dolp_max, n_water: float = N_WATER):
+    """The sky's radiance just below the surface, per unit sky ratio: n² M_T(θa) S_sky / π.
+
+    Parameters
+    ----------
+    to_source_water, to_source_air : tuple of 3 Array [...]
+        Unit vectors toward the sky in the water and in air (one refracted
+        beam: same azimuth, sin θa = n sin θw).
+    theta_air_deg : Array [...]
+        θa [°], the angle of incidence on the surface.
+    sun_elevation_deg, sun_heading_deg : float
+        The sun in the frame of those vectors [°].
+    dolp_max : float
+        δ [unitless].
+
+    Returns
+    -------
+    e_s, e_p : tuple of 3 Array
+        The beam's Stokes basis in the water (:func:`horizontal_basis`).
+    (I, Q, U) : tuple of Array [...]
+        In that basis [sr⁻¹ per unit solar irradiance].
+    """
+    sw, sa = to_source_water, to_source_air
     fallback = (jnp.ones_like(sw[0]), jnp.zeros_like(sw[0]), jnp.zeros_like(sw[0]))
     e_s, e_p_w = horizontal_basis(sw, fallback)
     _, e_p_a = horizontal_basis(sa, fallback)
     i_a, q_a, u_a = rayleigh_sky_stokes(sa, _sun_air(sun_elevation_deg, sun_heading_deg), e_s, e_p_a,
                                         dolp_max)
-    m = transmission_mueller(jnp.asarray(ta), 1.0, n_water)
+    m = transmission_mueller(jnp.asarray(theta_air_deg), 1.0, n_water)
     gain = float(n_water) ** 2 / np.pi
     i_w = gain * (m[..., 0, 0] * i_a + m[..., 0, 1] * q_a)
     q_w = gain * (m[..., 1, 0] * i_a + m[..., 1, 1] * q_a)
     u_w = gain * m[..., 2, 2] * u_a
-    return sw, e_s, e_p_w, (i_w, q_w, u_w), jnp.asarray(wt)
+    return e_s, e_p_w, (i_w, q_w, u_w)
 
 
 def scattered_skylight_local(sun_elevation_deg, zenith_deg, dphi_deg, *, dolp_max=0.75,

@@ -13,19 +13,18 @@ import numpy as np
 import pytest
 
 from inversion.frame_fit import fit_frames
-from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_sequence
+from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_sequence, sky_table
 from physics.fisheye import FisheyeCamera
-from physics.skylight import skylight_table
 
 CAM = FisheyeCamera.square(32)
-TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7}
+TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7, "direct_sky": 1.2}
 ELEV = np.array([12.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 78.0])
 HEAD = np.array([100.0, 110.0, 125.0, 145.0, 180.0, 220.0, 245.0, 260.0])
 
 
 def synthetic_sequence():
     t = jnp.asarray(_unbounded([TRUE[k] for k in NUISANCES]))
-    sky = jnp.asarray(skylight_table().values)
+    sky = jnp.asarray(sky_table())
     m = RobustModel()
     S = np.stack([np.asarray(m.stokes(e, h, CAM, (t, sky))) for e, h in zip(ELEV, HEAD)])
     return np.concatenate([S, np.zeros(S.shape[:-1] + (1,))], -1)
