@@ -27,6 +27,7 @@ Usage::
     nice python bench/coverage.py render CACHE_DIR   # render missing only (no fit)
     nice python bench/coverage.py fit CACHE_DIR [dev|held-out] [--method=M]   # render missing, fit only
     nice python bench/coverage.py choose CACHE_DIR   # fit the dev worlds, print the calibration they call for
+    nice python bench/coverage.py errors CACHE_DIR   # fit the dev worlds, write their errors per world
     python bench/coverage.py --smoke                 # synthetic curves, no render, no report
 
 Fits are cached per (code, method, sequence) as
@@ -34,7 +35,9 @@ Fits are cached per (code, method, sequence) as
 runs (:func:`fit_code_id`), so a change to the estimator never reuses an old
 fit; each is written atomically, so a killed run resumes where it stopped.
 Writes ``results/coverage/report.json`` (rows, aggregates, draws, code id, git
-commit, command).
+commit, command); ``errors`` writes ``results/coverage/dev_errors/CODE.json``
+(the development worlds' errors and fitted nuisances per method: what a
+model change is chosen by, before any held-out run).
 """
 
 from __future__ import annotations
@@ -311,6 +314,29 @@ def report(scored: dict[str, list[dict]], command: str) -> dict:
             "methods": methods}
 
 
+def dev_errors(scored: dict[str, list[dict]], fits: dict[str, dict[str, dict]], command: str) -> dict:
+    """Per method and development world: error quantiles [km] and median fitted nuisances; per-day errors."""
+    from polargeo.results import git_commit
+
+    methods = {}
+    for m, rows in scored.items():
+        per_world = {}
+        for w in sorted({r["world"] for r in rows}):
+            sel = [r for r in rows if r["world"] == w]
+            e = np.array([r["error_km"] for r in sel if r["solved"]])
+            nus = [fits[m][r["name"]].get("nuisances") or {} for r in sel if r["solved"]]
+            per_world[w] = {"n": len(sel), "n_solved": int(e.size),
+                            **({"median_km": round(float(np.median(e)), 2),
+                                "p75_km": round(float(np.percentile(e, 75)), 2),
+                                "worst_km": round(float(e.max()), 1)} if e.size else {}),
+                            "nuisances_median": {k: round(float(np.median([n[k] for n in nus if k in n])), 4)
+                                                 for k in sorted({k for n in nus for k in n})}}
+        methods[m] = {"per_world": per_world,
+                      "error_km": {r["name"]: round(r["error_km"], 2) if r["solved"] else None for r in rows}}
+    return {"command": command, "git_commit": git_commit(ROOT)["commit"], "fit_code": fit_code_id(),
+            "draw": DEV_DRAW, "methods": methods}
+
+
 def _summary(rep: dict) -> dict:
     return {m: {"held_out": v["held_out"], "per_world": {w: a["calibrated"] for w, a in v["per_world"].items()}}
             for m, v in rep["methods"].items()}
@@ -324,13 +350,14 @@ def main(argv: list[str]) -> int:
     mode = args[0] if args else "run"
     cache = Path(args[1]) if len(args) > 1 else ROOT / "out" / "coverage"
     part = args[2] if len(args) > 2 else "all"
-    if mode not in ("run", "render", "fit", "choose") or part not in ("all", "dev", "held-out") \
-            or (part != "all" and mode != "fit") or (only and (mode != "fit" or not set(only) <= set(METHODS))):
-        print(f"bench/coverage.py: unknown arguments {args!r}; give run|render|choose CACHE_DIR, "
+    if mode not in ("run", "render", "fit", "choose", "errors") or part not in ("all", "dev", "held-out") \
+            or (part != "all" and mode != "fit") \
+            or (only and (mode not in ("fit", "errors") or not set(only) <= set(METHODS))):
+        print(f"bench/coverage.py: unknown arguments {args!r}; give run|render|choose|errors CACHE_DIR, "
               f"or fit CACHE_DIR [dev|held-out] [--method={'|'.join(METHODS)}]", file=sys.stderr)
         return 2
     cases = _cases(2 if smoke else None)
-    if mode == "choose" or part == "dev":
+    if mode in ("choose", "errors") or part == "dev":
         # The calibration is chosen on the development worlds: fit (and read) nothing else.
         cases = [c for c in cases if _is_dev(c[1])]
     elif part == "held-out":
@@ -345,6 +372,22 @@ def main(argv: list[str]) -> int:
         if mode == "fit":
             return 0
     scored = score(cases, fits)
+    if mode == "errors":
+        from formats import write_json
+        from polargeo.results import shown_path
+
+        shown = [shown_path(a) if len(args) > 1 and a == args[1] else a for a in argv]
+        rep = dev_errors(scored, fits, "python bench/coverage.py " + " ".join(shown))
+        for m, v in rep["methods"].items():
+            for w, a in v["per_world"].items():
+                print(f"{m} {w}: median {a.get('median_km')} km, p75 {a.get('p75_km')}, worst {a.get('worst_km')} "
+                      f"({a['n_solved']}/{a['n']} solved)")
+        if not smoke:
+            out = ROOT / "results" / "coverage" / "dev_errors" / f"{rep['fit_code']}.json"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            write_json(out, rep)
+            print(f"wrote {shown_path(out)}")
+        return 0
     if mode == "choose":
         for m, cal in choose(scored).items():
             print(f"{m}: {cal!r}")
