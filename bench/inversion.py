@@ -20,7 +20,7 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
 
 The sequence is synthetic, written in the sequence-folder format from the
 robust forward model itself (:class:`inversion.sequence_fit.RobustModel`:
-sun with particles plus scattered Rayleigh skylight, nuisances away from
+sun with particles plus scattered and direct Rayleigh skylight, nuisances away from
 the priors' centres) along a real day's solar track at 24.66° N 81.45° W on
 2025-12-20, with Poisson analyzer noise (2000 e⁻ at the brightest pixel,
 seed 0); ``--sequence FOLDER`` times a sequence of your own instead (e.g.
@@ -145,9 +145,9 @@ def bench_solver(repeat, n_seq):
     print(f"  accuracy at 1 deg i.i.d. noise: median error {np.median(errs):.0f} km")
 
 
-#: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP).
+#: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP, direct sky).
 SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7,
-                       "direct_sky": 2.0}
+                       "direct_sky": 0.6}
 SYNTHETIC_PLACE = (24.66, -81.45, "2025-12-20")
 
 
@@ -163,7 +163,8 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     folder = Path(folder)
     try:
         seq = read_sequence(folder)
-        if len(seq) == frames and seq.camera.width == size:
+        # Reused only if written from these nuisances (an older model's sequence is rewritten).
+        if len(seq) == frames and seq.camera.width == size and (seq.truth or {}).get("nuisances") == SYNTHETIC_NUISANCES:
             return folder
     except (OSError, ValueError):
         pass
@@ -177,7 +178,7 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     s = np.stack([np.asarray(model.stokes(float(a), float(b), cam, margs)) for a, b in zip(e, heading)])
     s = np.concatenate([s, np.zeros(s.shape[:-1] + (1,))], axis=-1)
     s = add_shot_noise(s, 2000.0, np.random.default_rng(seed)).astype(np.float32)
-    write_sequence(folder, s, t, cam, truth={"lat": lat, "lon": lon})
+    write_sequence(folder, s, t, cam, truth={"lat": lat, "lon": lon, "nuisances": SYNTHETIC_NUISANCES})
     return folder
 
 

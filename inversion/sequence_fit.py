@@ -114,7 +114,7 @@ def _unbounded(values) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class RobustModel:
-    """Sun (molecules + particles) + scattered Rayleigh skylight; ``margs = (t, sky_table_values)``."""
+    """Sun (molecules + particles) + scattered and direct Rayleigh skylight; ``margs = (t, sky_table_values)``."""
 
     n_water: float = N_WATER
     #: The surface's tilt components (t_x, t_y) [°] in the camera frame (:mod:`physics.surface_tilt`),
@@ -147,19 +147,21 @@ def _sky_term(k, t):
     """The sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
     if k.shape[-2] == 1:
         return k[..., 0, :]
+    if k.shape[-2] != 6:   # JAX clamps out-of-range indices: a table without the direct sky would pass silently
+        raise ValueError(f"the sky table needs 6 components (sky_table), got {k.shape[-2]}")
     f, _, r, delta, w = (_bounded(t)[i] for i in range(5))
     return (r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
             + w * (k[..., 4, :] + delta * k[..., 5, :]))
 
 
 def combined_sky(t, sky):
-    """The sky table's components summed with the weights of θ: [E, T, A, 1, 3] (a 4x cheaper lookup)."""
+    """The sky table's components summed with the weights of θ: [E, T, A, 1, 3] (a 6x cheaper lookup)."""
     return _sky_term(sky, jnp.asarray(t))[..., None, :]
 
 
 @functools.lru_cache(maxsize=4)
 def _sky_values(n_water: float, x64: bool) -> np.ndarray:
-    """The skylight table's values [E, T, A, 4, 3], kept between processes (its quadrature takes seconds)."""
+    """:func:`sky_table` [E, T, A, 6, 3], kept between processes (its quadrature takes seconds)."""
     return cached_array("skylight_table", (n_water, x64), lambda: sky_table(n_water))
 
 

@@ -115,24 +115,36 @@ def _roll_forward(w: Path, j: Path, o: Path) -> None:
     commit point and are ignored (the next save overwrites them).
     """
     pending = _pending(j)
-    if not pending.is_file():
-        return
     try:
         meta = json.loads(pending.read_text())
+    except FileNotFoundError:
+        return                                   # nothing unfinished (or another process just finished it)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(pending, f"unfinished save not readable ({exc.__class__.__name__})",
+                              "delete it to keep the previous checkpoint") from None
+    try:
         want = {w: meta["weights_sha256"]}
         if "optimizer" in meta:
             want[o] = meta["optimizer"]["sha256"]
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise CheckpointError(pending, f"unfinished save not readable ({exc.__class__.__name__})",
+    except (KeyError, TypeError):
+        raise CheckpointError(pending, "unfinished save not readable (fields missing)",
                               "delete it to keep the previous checkpoint") from None
+    # Several processes may finish the same save at once (DDP ranks reading the resume checkpoint, a
+    # reader beside the trainer): a file another one renamed first is not an error.
     for final, sha in want.items():
         staged = _staged(final)
-        if staged.is_file() and _sha256(staged) == sha:
-            os.replace(staged, final)
-        elif not final.is_file() or _sha256(final) != sha:
+        try:
+            if _sha256(staged) == sha:
+                os.replace(staged, final)
+        except FileNotFoundError:
+            pass
+        if (not final.is_file() or _sha256(final) != sha) and pending.is_file():
             raise CheckpointError(pending, f"unfinished save lacks {staged.name}",
                                   "delete it to keep the previous checkpoint")
-    os.replace(pending, j)
+    try:
+        os.replace(pending, j)
+    except FileNotFoundError:
+        pass
 
 
 def has_checkpoint(path) -> bool:

@@ -270,10 +270,15 @@ def train(model_cfg: PolarTransformerConfig, cfg: TrainConfig, *, progress: bool
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     if meta is not None and start > 0:
         load_optimizer_state(last, opt, meta)
-    if start >= cfg.steps and (done := _finished_summary(out, start, model)) is not None:
-        if world > 1:
-            dist.barrier()
-        return done   # a rerun of a finished run: final (and any calibration added to it) stays as it is
+    # A rerun of a finished run returns its summary: final (and any calibration added to it) stays as it
+    # is. Rank 0 decides for all, so no rank goes on alone.
+    done = _finished_summary(out, start, model) if rank == 0 and start >= cfg.steps else None
+    if world > 1:
+        box = [done]
+        dist.broadcast_object_list(box, src=0)
+        done = box[0]
+    if done is not None:
+        return done
     net = DDP(model) if world > 1 else model
 
     # Validation: the same set whatever the start. Training: the stream of each checkpoint segment

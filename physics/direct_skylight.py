@@ -12,9 +12,12 @@ sky ratio r = πL/E_sun,
     S_direct(v) = n² M_T(θa) S_sky(ω_a(v)) / π     (θw < θc),   0 outside,
 
 attenuated along the path by exp(−c·d / cos θw). That factor is left out
-here: it changes the direct term's level against the scattered terms
-(the fit's weight for it absorbs its mean) and, within the window, by at
-most exp(−c·d·0.5) from centre to edge. The transmittance falls to zero
+here: it sets the direct term's level against the scattered terms (the
+fit's weight for it absorbs its mean) and tilts it across the window by
+exp(−c·d·(1/cos θw − 1)) ≥ exp(−0.51·c·d) at the edge: 0.8 for a clear
+lake 1 m deep (c·d = 0.4), but 0.09 for coastal water 2 m deep (c·d =
+4.8), where the direct sky is faint (the fitted weight ~0.002) and this
+matters least. The transmittance falls to zero
 at the window's edge (grazing incidence in air), so the term is
 continuous there, though steep.
 

@@ -107,7 +107,10 @@ def _sigma_calibration(path: Path | None) -> dict[str, float] | None:
 
 def _checkpoint_key(path: Path | None) -> list | None:
     """What of a checkpoint changes an estimate: its weights and its σ calibration."""
-    return None if path is None else [_file_digest(path), _sigma_calibration(path)]
+    if path is None:
+        return None
+    calibration = _sigma_calibration(path)      # reads the checkpoint first: a killed save is finished before hashing
+    return [_file_digest(path), calibration]
 
 
 def _cached_estimate(folder: Path, name: str, key: str, compute: Callable[[], Estimate]) -> Estimate:

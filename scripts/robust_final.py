@@ -128,6 +128,7 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
                                "median_elevation_rmse_deg": float(np.median([x["elevation_rmse_deg"] for x in ok]))
                                if ok else None, "n": len(sel), "failed": len(sel) - len(ok)}
         report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": git_commit()["commit"],
+                  "git_dirty": git_commit()["dirty"],
                   "old": "inversion.frame_fit.fit_frames (uncorrected single scattering)",
                   "new": "inversion.sequence_fit.fit_sequence (defaults)", "n_expected": len(todo),
                   "complete": len(rows) == len(todo), "rows": rows, "aggregates": agg}

@@ -253,10 +253,9 @@ def test_kill_9_during_train_then_rerun_matches(tmp_path):
     proc = start([*TRAIN_ARGS, "--out", run])
     # Killed after its 2nd to 4th checkpoint (steps 8-16), a random fraction of a second later.
     target = kill_at_random(proc, lambda: _step(run / "last.json") // 4, rng, at_least=(2, 4), max_delay_s=0.2)
-    k = _step(run / "last.json")
-    assert k >= 4 * target and k % 4 == 0 and k < 60
     meta = read_meta(run / "last")                           # what the kill left is complete and consistent
-    assert meta["train"]["step"] == k
+    k = meta["train"]["step"]                                # (a save killed after its commit point is finished)
+    assert k >= 4 * target and k % 4 == 0 and k < 60 and _step(run / "last.json") == k
     load_checkpoint(run / "last")
     assert not (run / "final.safetensors").exists() and not (run / "summary.json").exists()
     killed_log = _losses(run)

@@ -145,3 +145,40 @@ def test_a_save_killed_at_any_rename_leaves_the_old_or_the_new_checkpoint_whole(
         if finished:
             break
     assert finished and outcomes[0] == 0 and outcomes[-1] == 1 and len(outcomes) >= 4, outcomes
+
+
+def test_two_readers_finishing_the_same_killed_save_both_succeed(tmp_path, monkeypatch):
+    """DDP ranks (or a reader beside the trainer) may finish a killed save at once: a reader whose rename
+    another one did first must not fail (a rank dying there would hang the others)."""
+    import os
+
+    cfg = PolarTransformerConfig(**TINY)
+    torch.manual_seed(5)
+    m = PolarTransformer(cfg)
+    opt = torch.optim.AdamW(m.parameters(), lr=1e-3)
+    _step(m, opt, _batch(cfg, 5))
+    save_checkpoint(tmp_path / "last", m, optimizer=opt, train_state={"step": 1})
+    real_replace = os.replace
+    calls = {"n": 0}
+
+    def killed_after_commit(a, b):          # the 3rd rename writes the pending JSON; the 4th is never done
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise _Killed
+        real_replace(a, b)
+
+    monkeypatch.setattr(os, "replace", killed_after_commit)
+    with pytest.raises(_Killed):
+        save_checkpoint(tmp_path / "last", m, optimizer=opt, train_state={"step": 2})
+    assert (tmp_path / "last.pending.json").is_file()
+
+    def other_reader_first(a, b):           # before each of this reader's renames, the other reader finishes
+        monkeypatch.setattr(os, "replace", real_replace)
+        assert read_meta(tmp_path / "last")["train"]["step"] == 2
+        real_replace(a, b)
+
+    monkeypatch.setattr(os, "replace", other_reader_first)
+    meta = read_meta(tmp_path / "last")
+    assert meta["train"]["step"] == 2 and not (tmp_path / "last.pending.json").exists()
+    back, meta = load_checkpoint(tmp_path / "last")
+    load_optimizer_state(tmp_path / "last", torch.optim.AdamW(back.parameters(), lr=1e-3), meta)

@@ -112,9 +112,9 @@ def test_training_resumes_after_kill_9(tmp_path):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    killed_at = json.loads(last.read_text())["train"]["step"]
+    # What the kill left is a complete, consistent checkpoint (read_meta finishes a save killed after its commit).
+    killed_at = read_meta(out / "last")["train"]["step"]
     assert killed_at >= 8
-    read_meta(out / "last")  # what the kill left is a complete, consistent checkpoint
     done = subprocess.run(_cli(*common, "--steps", str(killed_at + 6)), cwd=ROOT, env=env, capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-400:]
