@@ -31,9 +31,10 @@ def synthetic_sequence():
 
 
 def test_full_model_frames_reduce_the_pure_water_bias():
-    """Regression snapshot of this synthetic sequence (measured 2026-12-15): RMS elevation error
-    pure-water fit 4.6°, alternation (default) 1.9°, joint nuisance step 0.5° (the residual is the
-    priors' pull on a weakly identified p_max)."""
+    """Regression snapshot of this synthetic sequence (measured 2026-12-21, with the direct sky in the
+    model and in the frames, w = 1.2): RMS elevation error pure-water fit 4.5°, alternation (default)
+    1.3°, joint nuisance step 0.43° (the residual is the priors' pull on weakly identified p_max and w:
+    fitted 0.41 and 0.71 against 0.35 and 1.2)."""
     S = synthetic_sequence()
     rms = lambda fit: float(np.sqrt(np.mean((fit.elevation_deg - ELEV) ** 2)))  # noqa: E731
     old = rms(fit_frames(S, CAM, fit_size=None))
