@@ -325,10 +325,8 @@ def dev_errors(scored: dict[str, list[dict]], fits: dict[str, dict[str, dict]], 
             sel = [r for r in rows if r["world"] == w]
             e = np.array([r["error_km"] for r in sel if r["solved"]])
             nus = [fits[m][r["name"]].get("nuisances") or {} for r in sel if r["solved"]]
-            per_world[w] = {"n": len(sel), "n_solved": int(e.size),
-                            **({"median_km": round(float(np.median(e)), 2),
-                                "p75_km": round(float(np.percentile(e, 75)), 2),
-                                "worst_km": round(float(e.max()), 1)} if e.size else {}),
+            q = {"median_km": np.median(e), "p75_km": np.percentile(e, 75), "worst_km": e.max()} if e.size else {}
+            per_world[w] = {"n": len(sel), "n_solved": int(e.size), **{k: round(float(v), 2) for k, v in q.items()},
                             "nuisances_median": {k: round(float(np.median([n[k] for n in nus if k in n])), 4)
                                                  for k in sorted({k for n in nus for k in n})}}
         methods[m] = {"per_world": per_world,
@@ -372,40 +370,28 @@ def main(argv: list[str]) -> int:
         if mode == "fit":
             return 0
     scored = score(cases, fits)
-    if mode == "errors":
-        from formats import write_json
-        from polargeo.results import shown_path
-
-        shown = [shown_path(a) if len(args) > 1 and a == args[1] else a for a in argv]
-        rep = dev_errors(scored, fits, "python bench/coverage.py " + " ".join(shown))
-        for m, v in rep["methods"].items():
-            for w, a in v["per_world"].items():
-                print(f"{m} {w}: median {a.get('median_km')} km, p75 {a.get('p75_km')}, worst {a.get('worst_km')} "
-                      f"({a['n_solved']}/{a['n']} solved)")
-        if not smoke:
-            out = ROOT / "results" / "coverage" / "dev_errors" / f"{rep['fit_code']}.json"
-            out.parent.mkdir(parents=True, exist_ok=True)
-            write_json(out, rep)
-            print(f"wrote {shown_path(out)}")
-        return 0
     if mode == "choose":
         for m, cal in choose(scored).items():
             print(f"{m}: {cal!r}")
         return 0
+    from formats import write_json
     from polargeo.results import shown_path
 
     # The cache folder as a checkout-relative path: no machine paths in results.
-    shown = [shown_path(a) if len(args) > 1 and a == args[1] else a for a in argv]
-    rep = report(scored, "python bench/coverage.py " + " ".join(shown))
-    if smoke:
-        print(json.dumps(_summary(rep))[:600])
-        return 0
-    from formats import write_json
-
-    out = ROOT / "results" / "coverage" / "report.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(out, rep)
-    print(json.dumps(_summary(rep), indent=1))
+    command = "python bench/coverage.py " + " ".join(shown_path(a) if len(args) > 1 and a == args[1] else a
+                                                     for a in argv)
+    if mode == "errors":
+        rep = dev_errors(scored, fits, command)
+        out = ROOT / "results" / "coverage" / "dev_errors" / f"{rep['fit_code']}.json"
+        summary = {m: v["per_world"] for m, v in rep["methods"].items()}
+    else:
+        rep = report(scored, command)
+        out, summary = ROOT / "results" / "coverage" / "report.json", _summary(rep)
+    print(json.dumps(summary, indent=None if smoke else 1)[:600 if smoke else None])
+    if not smoke:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_json(out, rep)
+        print(f"wrote {shown_path(out)}")
     return 0
 
 

@@ -65,7 +65,6 @@ import dataclasses
 import functools
 import math
 from numbers import Integral, Real
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -73,17 +72,18 @@ import numpy as np
 
 from inversion._robust import check_loss
 from inversion.compiled import cached_array, cached_call
-from inversion.frame_fit import MIN_MEDIAN_DOLP, MIN_PIXEL_FRACTION, FrameFit, frame_fit_result
+from inversion.frame_fit import MIN_MEDIAN_DOLP, MIN_PIXEL_FRACTION, frame_fit_result
 from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_of, _observed, _pixel_residuals,
                                     _unit_aop, central_difference_jvp, jitted_least_squares, run_kernel,
                                     with_tangent_map)
 from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
+from inversion.sequence_result import SequenceFit
 from physics.direct_skylight import direct_skylight_table
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
 from physics.snell import N_WATER
-from physics.surface_tilt import in_tilted_frame, sun_in_surface_frame, surface_rotation
+from physics.surface_tilt import in_tilted_frame
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
@@ -172,51 +172,6 @@ def sky_table(n_water: float = N_WATER) -> np.ndarray:
 
 #: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).
 NUISANCE_FRAMES = 32
-
-
-@dataclasses.dataclass(frozen=True)
-class SequenceFit:
-    """Result of :func:`fit_sequence`.
-
-    Attributes
-    ----------
-    frames : FrameFit
-        Per-frame estimates under the fitted nuisances (elevation_deg,
-        sigma_elevation_deg, heading_deg, reasons, flags, …).
-    nuisances : dict of str to float
-        The fitted sequence nuisances (``NUISANCES``) in their physical units.
-    history : list of dict
-        Nuisances and total cost after each round.
-    """
-
-    frames: FrameFit
-    nuisances: dict
-    history: list
-    surface_tilt: tuple = (0.0, 0.0)
-
-    def sun_above_surface(self):
-        """Per-frame (elevation above the surface, heading in the surface frame) [°] (NaN where unfitted)."""
-        e, h = (np.asarray(x, float) for x in (self.frames.elevation_deg, self.frames.heading_deg))
-        if not any(self.surface_tilt):
-            return e, h
-        with jax.enable_x64(True):
-            es, hs = sun_in_surface_frame(e, h, surface_rotation(*self.surface_tilt))
-        return np.asarray(es), np.mod(np.asarray(hs), 360.0)
-
-    @property
-    def elevation_deg(self):
-        return self.frames.elevation_deg
-
-    @property
-    def sigma_deg(self):
-        return self.frames.sigma_elevation_deg
-
-    @property
-    def flags(self):
-        return tuple(r or f for r, f in zip(self.frames.reasons, self.frames.flags))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"nuisances": dict(self.nuisances), "history": list(self.history), "frames": self.frames.rows()}
 
 
 def _joint_residuals(camera, model, loss):

@@ -5,7 +5,7 @@ A camera under a flat surface that looks up at an in-water zenith angle
 scattered in the water, the sky itself: the beam that arrives along the
 view left the sky at θa = asin(n sin θw) with the same azimuth, and was
 Fresnel-transmitted into the water with the n² radiance gain
-(:func:`physics.skylight.transmitted_sky_stokes`, the one formula for that
+(:func:`physics.sky_dome.transmitted_sky_stokes`, the one formula for that
 beam; its sky is the Rayleigh dome of :mod:`physics.skylight`). Per unit
 sky ratio r = πL/E_sun,
 
@@ -45,7 +45,8 @@ import jax.numpy as jnp
 
 from physics.single_scattering import _view_geometry
 from physics.single_scattering_steps import frame_rotation
-from physics.skylight import ResponseTable, tabulate, transmitted_sky_stokes
+from physics.sky_dome import transmitted_sky_stokes
+from physics.skylight import ResponseTable, tabulate
 from physics.snell import N_WATER, critical_angle_deg
 from physics.stokes import rotate_linear_components
 

@@ -55,13 +55,12 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.typing import ArrayLike
 
 from physics.fisheye import FisheyeCamera, pixel_polar
-from physics.fresnel import transmission_mueller
 from physics.scattering import water_mueller_elements
 from physics.single_scattering import _view_geometry
-from physics.single_scattering_steps import _cross, _dot, frame_rotation, scattering_geometry
+from physics.single_scattering_steps import _cross, frame_rotation, scattering_geometry
+from physics.sky_dome import horizontal_basis, rayleigh_sky_stokes, transmitted_sky_stokes  # noqa: F401 (public here too)
 from physics.snell import N_WATER, critical_angle_deg
 from physics.stokes import rotate_linear_components
 
@@ -75,57 +74,6 @@ WATER_RHO = 0.039
 TABLE_ELEVATIONS = tuple(float(x) for x in np.arange(0.0, 90.01, 2.0))
 TABLE_ZENITHS = tuple(float(x) for x in np.arange(0.0, 96.01, 2.0))
 TABLE_AZIMUTHS = tuple(float(x) for x in np.arange(0.0, 360.01, 5.0))
-
-
-def rayleigh_sky_stokes(view_air, to_sun_air, e1, e2, dolp_max: ArrayLike):
-    """(I, Q, U) of the Rayleigh-polarized sky of unit radiance seen along ``view_air``.
-
-    Parameters
-    ----------
-    view_air : Vec3
-        Unit direction toward the sky patch (upward), components (x, y, z).
-    to_sun_air : Vec3
-        Unit direction toward the sun.
-    e1, e2 : Vec3
-        Stokes basis of the skylight beam (⊥ its propagation −view_air,
-        e1 × e2 = −view_air).
-    dolp_max : array
-        δ, the DoLP 90° from the sun [unitless].
-
-    Returns
-    -------
-    tuple of Array
-        I = 1, Q = p cos 2ψ, U = p sin 2ψ, p = δ sin²γ/(1 + cos²γ) and ψ the
-        angle of the E-vector (∥ view × to_sun) from e1 toward e2 [unitless].
-
-    References
-    ----------
-    Coulson (1988); Horváth & Varjú (2004), ch. 2.
-    """
-    cos_g = jnp.clip(_dot(view_air, to_sun_air), -1.0, 1.0)
-    c2 = cos_g * cos_g
-    p = dolp_max * (1.0 - c2) / (1.0 + c2)
-    e = _cross(view_air, to_sun_air)
-    c, s = _dot(e, e1), _dot(e, e2)
-    n2 = c * c + s * s
-    inv = jnp.where(n2 > 1e-30, 1.0 / jnp.where(n2 > 1e-30, n2, 1.0), 0.0)
-    return jnp.ones_like(p), p * (c * c - s * s) * inv, p * 2.0 * c * s * inv
-
-
-def horizontal_basis(to_source, fallback):
-    """(e_s, e_p) Stokes basis of light arriving from ``to_source``: e_s horizontal ⊥ its vertical plane.
-
-    e_s = (ω × ẑ)/|…| (for a source at azimuth a: (cos a, −sin a, 0), as
-    :func:`physics.single_scattering.refraction_basis`), ``fallback`` where
-    ω is vertical; e_p = k × e_s with k = −ω the propagation direction.
-    """
-    es = (to_source[1], -to_source[0], jnp.zeros_like(to_source[0]))
-    n2 = _dot(es, es)
-    ok = n2 > 1e-20
-    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, n2, 1.0)), 0.0)
-    es = tuple(jnp.where(ok, c * inv, f) for c, f in zip(es, fallback))
-    k = tuple(-c for c in to_source)
-    return es, _cross(k, es)
 
 
 def scattered_from_sources(to_source, e_s, e_p, stokes_in, weights, view, e_theta,
@@ -181,11 +129,6 @@ def window_quadrature(n_water: float = N_WATER, n_zenith: int = 16, n_azimuth: i
     return d_w.reshape(-1, 3), d_a.reshape(-1, 3), wt.reshape(-1), np.degrees(ta).reshape(-1)
 
 
-def _sun_air(sun_elevation_deg, sun_heading_deg=0.0):
-    e, a = jnp.radians(sun_elevation_deg), jnp.radians(sun_heading_deg)
-    return (jnp.cos(e) * jnp.sin(a), jnp.cos(e) * jnp.cos(a), jnp.sin(e))
-
-
 def skylight_sources(sun_elevation_deg, dolp_max, n_water: float = N_WATER, sun_heading_deg=0.0,
                      quadrature=None):
     """The window's sky beams in the water: directions, bases, Stokes (n² M_T S_sky) and solid angles.
@@ -197,43 +140,6 @@ def skylight_sources(sun_elevation_deg, dolp_max, n_water: float = N_WATER, sun_
     sa = tuple(jnp.asarray(d_a[:, i]) for i in range(3))
     e_s, e_p_w, s_w = transmitted_sky_stokes(sw, sa, ta, sun_elevation_deg, sun_heading_deg, dolp_max, n_water)
     return sw, e_s, e_p_w, s_w, jnp.asarray(wt)
-
-
-def transmitted_sky_stokes(to_source_water, to_source_air, theta_air_deg, sun_elevation_deg, sun_heading_deg,
-                           dolp_max, n_water: float = N_WATER):
-    """The sky's radiance just below the surface, per unit sky ratio: n² M_T(θa) S_sky / π.
-
-    Parameters
-    ----------
-    to_source_water, to_source_air : tuple of 3 Array [...]
-        Unit vectors toward the sky in the water and in air (one refracted
-        beam: same azimuth, sin θa = n sin θw).
-    theta_air_deg : Array [...]
-        θa [°], the angle of incidence on the surface.
-    sun_elevation_deg, sun_heading_deg : float
-        The sun in the frame of those vectors [°].
-    dolp_max : float
-        δ [unitless].
-
-    Returns
-    -------
-    e_s, e_p : tuple of 3 Array
-        The beam's Stokes basis in the water (:func:`horizontal_basis`).
-    (I, Q, U) : tuple of Array [...]
-        In that basis [sr⁻¹ per unit solar irradiance].
-    """
-    sw, sa = to_source_water, to_source_air
-    fallback = (jnp.ones_like(sw[0]), jnp.zeros_like(sw[0]), jnp.zeros_like(sw[0]))
-    e_s, e_p_w = horizontal_basis(sw, fallback)
-    _, e_p_a = horizontal_basis(sa, fallback)
-    i_a, q_a, u_a = rayleigh_sky_stokes(sa, _sun_air(sun_elevation_deg, sun_heading_deg), e_s, e_p_a,
-                                        dolp_max)
-    m = transmission_mueller(jnp.asarray(theta_air_deg), 1.0, n_water)
-    gain = float(n_water) ** 2 / np.pi
-    i_w = gain * (m[..., 0, 0] * i_a + m[..., 0, 1] * q_a)
-    q_w = gain * (m[..., 1, 0] * i_a + m[..., 1, 1] * q_a)
-    u_w = gain * m[..., 2, 2] * u_a
-    return e_s, e_p_w, (i_w, q_w, u_w)
 
 
 def scattered_skylight_local(sun_elevation_deg, zenith_deg, dphi_deg, *, dolp_max=0.75,
