@@ -10,12 +10,9 @@ and what :mod:`physics.direct_skylight` sees straight through the window.
 
 References
 ----------
-.. [1] K. L. Coulson, *Polarization and Intensity of Light in the
-   Atmosphere*, A. Deepak (1988) (Rayleigh sky polarization).
-.. [2] G. Horváth, D. Varjú, *Polarized Light in Animal Vision*, Springer
-   (2004), ch. 2 and 14 (refracted skylight under water).
-.. [3] C. D. Mobley, *Light and Water*, Academic Press (1994), §4.1 (n²
-   radiance law at a refracting surface).
+Coulson (1988) for the sky's polarization, Born & Wolf (1999) §1.5.3 for
+the transmission matrix, Mobley (1994) §4.1 for the n² law (full entries
+in :mod:`physics.skylight`).
 """
 
 from __future__ import annotations
