@@ -64,11 +64,20 @@ cov = _bench_coverage()
 WORLDS = ("dev_tilted", "dev_coastal")
 
 
+def _components(tilt_deg: float, azimuth_deg: float) -> tuple[float, float]:
+    """:func:`physics.surface_tilt.tilt_components` as plain floats (a hashable fit option), in float64."""
+    import jax
+
+    from physics.surface_tilt import tilt_components
+
+    with jax.enable_x64(True):
+        return tuple(float(v) for v in tilt_components(float(tilt_deg), float(azimuth_deg)))
+
+
 def _told_tilt(world: str) -> tuple[float, float]:
     """The surface's tilt (t_x, t_y) [°] in the camera frame of ``world`` (camera heading 0)."""
     w = cov.WORLDS[world]
-    tau, a = w.get("surface_tilt_deg", 0.0), math.radians(w.get("surface_tilt_azimuth_deg", 0.0))
-    return (tau * math.sin(a), tau * math.cos(a))
+    return _components(w.get("surface_tilt_deg", 0.0), w.get("surface_tilt_azimuth_deg", 0.0))
 
 
 def cross_site(argv: list[str]) -> int:
@@ -92,8 +101,7 @@ def cross_site(argv: list[str]) -> int:
         for i, spec in enumerate(specs):
             folder = render_test_sequence(spec, cache, config)
             w = rendered_world(spec)
-            a = math.radians(w.tilt_azimuth_deg - spec.heading_deg)
-            told = (w.tilt_deg * math.sin(a), w.tilt_deg * math.cos(a))
+            told = _components(w.tilt_deg, w.tilt_azimuth_deg - spec.heading_deg)
             row = {"sequence_id": spec.sequence_id, "site": spec.site, "tilt_deg": round(w.tilt_deg, 3),
                    "reported_robust_km": reported.get(spec.sequence_id)}
             for mode, tilt in (("level", None), ("told", told)):

@@ -25,6 +25,8 @@ class SequenceFit:
         The fitted sequence nuisances (``NUISANCES``) in their physical units.
     history : list of dict
         Nuisances and total cost after each round.
+    surface_tilt : (float, float)
+        The surface tilt (t_x, t_y) [°] the model was given; (0, 0) is level.
     """
 
     frames: FrameFit

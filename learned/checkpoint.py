@@ -136,6 +136,7 @@ def _roll_forward(w: Path, j: Path, o: Path) -> None:
         try:
             if _sha256(staged) == sha:
                 os.replace(staged, final)
+                continue
         except FileNotFoundError:
             pass
         if (not final.is_file() or _sha256(final) != sha) and pending.is_file():

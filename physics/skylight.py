@@ -283,8 +283,7 @@ def table_stokes(values, sun_elevation_deg, sun_heading_deg, camera: FisheyeCame
     """
     it, wt, phi, c2, s2, inside = _pixel_lookup(camera)
     v = _interpolate(values, sun_elevation_deg, sun_heading_deg, it, wt, phi)
-    q, u = rotate_linear_components(v[..., 1], v[..., 2], c2[..., None], -s2[..., None])
-    return jnp.where(inside[..., None, None], jnp.stack([v[..., 0], q, u], -1), 0.0)
+    return jnp.where(inside[..., None, None], _in_image_frame(v, c2, s2), 0.0)
 
 
 def table_stokes_at(values, sun_elevation_deg, sun_heading_deg, zenith_deg, phi_deg):
@@ -297,7 +296,11 @@ def table_stokes_at(values, sun_elevation_deg, sun_heading_deg, zenith_deg, phi_
     """
     it, wt = _zenith_weights(jnp.asarray(zenith_deg), jnp)
     v = _interpolate(values, sun_elevation_deg, sun_heading_deg, it, wt, phi_deg)
-    c2, s2 = jnp.cos(2 * jnp.radians(phi_deg)), jnp.sin(2 * jnp.radians(phi_deg))
+    return _in_image_frame(v, jnp.cos(2 * jnp.radians(phi_deg)), jnp.sin(2 * jnp.radians(phi_deg)))
+
+
+def _in_image_frame(v, c2, s2):
+    """Looked-up components [..., K, 3] from each view's (e_θ, ·) basis into the image frame (rotation by −φ)."""
     q, u = rotate_linear_components(v[..., 1], v[..., 2], c2[..., None], -s2[..., None])
     return jnp.stack([v[..., 0], q, u], -1)
 

@@ -58,6 +58,12 @@ def surface_rotation(tilt_x_deg, tilt_y_deg):
     return jnp.eye(3) + a * k + b * (k @ k)
 
 
+def tilt_components(tilt_deg, azimuth_deg):
+    """(t_x, t_y) = τ·(sin a, cos a) [°]: a normal leaning τ toward azimuth a from the camera heading."""
+    a = jnp.radians(azimuth_deg)
+    return (tilt_deg * jnp.sin(a), tilt_deg * jnp.cos(a))
+
+
 def surface_tilt_of_camera(camera_tilt_deg, camera_tilt_azimuth_deg):
     """The level surface's tilt (t_x, t_y) [°] in the frame of a camera that leans.
 
@@ -66,8 +72,7 @@ def surface_tilt_of_camera(camera_tilt_deg, camera_tilt_azimuth_deg):
     the camera heads North) sees the vertical — a level surface's normal —
     lean τ toward b + 180°: (t_x, t_y) = −τ·(sin b, cos b).
     """
-    b = jnp.radians(camera_tilt_azimuth_deg)
-    return (-camera_tilt_deg * jnp.sin(b), -camera_tilt_deg * jnp.cos(b))
+    return tilt_components(-camera_tilt_deg, camera_tilt_azimuth_deg)
 
 
 def _direction(zenith_deg, azimuth_deg):
@@ -153,4 +158,4 @@ def in_tilted_frame(level_stokes, sun_elevation_deg, sun_heading_deg, camera, ti
 
 
 __all__ = ["in_tilted_frame", "pixels_in_surface_frame", "sun_in_surface_frame", "surface_rotation",
-           "surface_tilt_of_camera"]
+           "surface_tilt_of_camera", "tilt_components"]

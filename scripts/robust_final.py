@@ -95,6 +95,7 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
     from render import render_sequence
 
     todo = jobs()[:1] if smoke else jobs()
+    git = git_commit()
     rows = []
     for group, name, kw in todo:
         folder = work / group / name
@@ -127,8 +128,8 @@ def main(work: Path, smoke: bool = False, fit_only: bool = False) -> None:
                                "worst_km": float(np.max([x["error_km"] for x in ok])) if ok else None,
                                "median_elevation_rmse_deg": float(np.median([x["elevation_rmse_deg"] for x in ok]))
                                if ok else None, "n": len(sel), "failed": len(sel) - len(ok)}
-        report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": git_commit()["commit"],
-                  "git_dirty": git_commit()["dirty"],
+        report = {"command": "python scripts/robust_final.py " + str(work), "git_commit": git["commit"],
+                  "git_dirty": git["dirty"],
                   "old": "inversion.frame_fit.fit_frames (uncorrected single scattering)",
                   "new": "inversion.sequence_fit.fit_sequence (defaults)", "n_expected": len(todo),
                   "complete": len(rows) == len(todo), "rows": rows, "aggregates": agg}
