@@ -14,11 +14,13 @@ the light that a real water and sky add to it, each a physics term:
   pattern);
 * the sky seen directly through Snell's window (:mod:`physics.direct_skylight`),
   the same sky refracted straight to the camera, weighted by w: in clear,
-  shallow water it outshines everything scattered inside the window.
+  shallow water it outshines everything scattered inside the window. It is
+  evaluated per pixel (its edge at the critical angle is too sharp for the
+  scattered sky's table).
 
 Modelled Stokes (S1, S2) per pixel::
 
-    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h) + w·(D₀ + δ D_δ)(e, h)
+    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h) + w·D(e, h; δ)
 
 Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w). The fit
 starts from today's pure-water frame fit (grid search, two starts) and
@@ -78,7 +80,7 @@ from inversion.frame_kernel import (DEFAULT_AOP_SCALE_DEG, SunModel, _elevation_
                                     with_tangent_map)
 from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
 from inversion.sequence_result import SequenceFit
-from physics.direct_skylight import direct_skylight_table
+from physics.direct_skylight import direct_skylight_stokes, direct_skylight_stokes_at
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
@@ -114,7 +116,10 @@ def _unbounded(values) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class RobustModel:
-    """Sun (molecules + particles) + scattered and direct Rayleigh skylight; ``margs = (t, sky_table_values)``."""
+    """Sun (molecules + particles) + scattered (tabulated) and direct (per pixel) Rayleigh skylight.
+
+    ``margs = (t, sky)``: the nuisances' logits and :func:`sky_table` (or :func:`combined_sky`).
+    """
 
     n_water: float = N_WATER
     #: The surface's tilt components (t_x, t_y) [°] in the camera frame (:mod:`physics.surface_tilt`),
@@ -124,16 +129,18 @@ class RobustModel:
     def stokes(self, e, h, camera, margs):
         """Modelled (S0, S1, S2) [H, W, 3] at one sun (elevation [°], heading [°]) in the camera frame."""
         t, sky = margs
-        f, p_max = (_bounded(t)[i] for i in range(2))
+        f, p_max, _, delta, w = (_bounded(t)[i] for i in range(5))
         water = dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
                      particle_p_max=p_max, depolarization=WATER_RHO)
         if not any(self.surface_tilt):
             sun = single_scattering_stokes(e, h, camera, **water)[..., :3]
-            return sun + _sky_term(table_stokes(sky, e, h, camera), t)
+            direct = direct_skylight_stokes(e, h, camera, dolp_max=delta, n_water=self.n_water)
+            return sun + _sky_term(table_stokes(sky, e, h, camera), t) + w * direct
         # The level model in the surface's frame, rotated back into the camera's image.
         def level(e_s, h_s, zen, phi):
+            direct = direct_skylight_stokes_at(e_s, h_s, zen, phi, dolp_max=delta, n_water=self.n_water)
             return (single_scattering_stokes_at(e_s, h_s, zen, phi, **water)[..., :3]
-                    + _sky_term(table_stokes_at(sky, e_s, h_s, zen, phi), t))
+                    + _sky_term(table_stokes_at(sky, e_s, h_s, zen, phi), t) + w * direct)
 
         return in_tilted_frame(level, e, h, camera, self.surface_tilt)
 
@@ -144,14 +151,13 @@ class RobustModel:
 
 
 def _sky_term(k, t):
-    """The sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
+    """The scattered sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
     if k.shape[-2] == 1:
         return k[..., 0, :]
-    if k.shape[-2] != 6:   # JAX clamps out-of-range indices: a table without the direct sky would pass silently
-        raise ValueError(f"the sky table needs 6 components (sky_table), got {k.shape[-2]}")
-    f, _, r, delta, w = (_bounded(t)[i] for i in range(5))
-    return (r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
-            + w * (k[..., 4, :] + delta * k[..., 5, :]))
+    if k.shape[-2] != 4:   # JAX clamps out-of-range indices: another table would pass silently
+        raise ValueError(f"the sky table needs 4 components (sky_table), got {k.shape[-2]}")
+    f, _, r, delta, _ = (_bounded(t)[i] for i in range(5))
+    return r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
 
 
 def combined_sky(t, sky):
@@ -161,13 +167,13 @@ def combined_sky(t, sky):
 
 @functools.lru_cache(maxsize=4)
 def _sky_values(n_water: float, x64: bool) -> np.ndarray:
-    """:func:`sky_table` [E, T, A, 6, 3], kept between processes (its quadrature takes seconds)."""
+    """:func:`sky_table` [E, T, A, 4, 3], kept between processes (its quadrature takes seconds)."""
     return cached_array("skylight_table", (n_water, x64), lambda: sky_table(n_water))
 
 
 def sky_table(n_water: float = N_WATER) -> np.ndarray:
-    """The model's sky components [E, T, A, 6, 3]: scattered (δ = 0, ∂/∂δ) × (molecules, particles), then direct."""
-    return np.concatenate([skylight_table(n_water).values, direct_skylight_table(n_water).values], axis=-2)
+    """The model's scattered-sky components [E, T, A, 4, 3]: (δ = 0, ∂/∂δ) × (molecules, particles)."""
+    return np.asarray(skylight_table(n_water).values)
 
 
 #: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).

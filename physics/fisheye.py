@@ -96,8 +96,15 @@ class FisheyeCamera:
         return cls(**kw)
 
 
-def pixel_polar(camera: FisheyeCamera):
-    """Image-plane polar coordinates of every pixel centre.
+def pixel_polar(camera: FisheyeCamera, offset_px=(0.0, 0.0)):
+    """Image-plane polar coordinates of every pixel centre (or of one point offset from each).
+
+    Parameters
+    ----------
+    camera : FisheyeCamera
+    offset_px : (dx, dy)
+        A point of each pixel's footprint relative to its centre [px]
+        (column and row; the footprint is [−½, ½]²).
 
     Returns
     -------
@@ -110,8 +117,8 @@ def pixel_polar(camera: FisheyeCamera):
     """
     rows = jnp.arange(camera.height, dtype=float)[:, None]
     cols = jnp.arange(camera.width, dtype=float)[None, :]
-    x = cols - camera.cx
-    y = -(rows - camera.cy)
+    x = cols + float(offset_px[0]) - camera.cx
+    y = -(rows + float(offset_px[1]) - camera.cy)
     r = jnp.hypot(x, y)
     zenith = jnp.degrees(r / camera.focal_px_per_rad)
     phi = jnp.degrees(jnp.arctan2(y, x))

@@ -3,8 +3,9 @@
 The render check isolates the term as tests/test_skylight.py does for the
 scattered sky: sun irradiance 0, a Rayleigh sky of radiance 1/π (sky ratio
 1, δ = 0.75), a nearly clear water (σt 0.02 m⁻¹, so what is scattered is
-~1 % of what comes straight through), and now the pixels inside the window,
-away from its edge (a pixel spans ~6°).
+~1 % of what comes straight through), and the pixels inside the window
+away from its edge (a pixel spans ~6°) for the polarization; the edge's
+pixels for the intensity they record, the term's mean over their footprint.
 """
 
 from __future__ import annotations
@@ -16,11 +17,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from physics.direct_skylight import direct_skylight_local, direct_skylight_table
+from physics.direct_skylight import direct_skylight_local, direct_skylight_stokes, direct_skylight_stokes_at
 from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.fresnel import transmission_mueller
 from physics.single_scattering import single_scattering_stokes_at
-from physics.skylight import table_stokes, table_stokes_at
 from physics.snell import N_WATER, critical_angle_deg
 
 CAM = FisheyeCamera.square(32, 185.0)
@@ -49,8 +49,7 @@ def test_straight_up_the_sky_keeps_its_rayleigh_dolp_and_the_scattered_suns_aop(
     np.testing.assert_allclose(i, N_WATER**2 * t0 / np.pi, rtol=1e-5)
     np.testing.assert_allclose(float(transmission_mueller(0.0)[0, 0]), t0, rtol=1e-6)
     zen, phi = np.array([0.3]), np.array([40.0])
-    d = np.asarray(table_stokes_at(jnp.asarray(direct_skylight_table().values), e, 110.0, zen, phi))
-    d = d[..., 0, :] + delta * d[..., 1, :]
+    d = np.asarray(direct_skylight_stokes_at(e, 110.0, zen, phi, dolp_max=delta))
     sun = np.asarray(single_scattering_stokes_at(e, 110.0, zen, phi))[..., :3]
     assert abs(daop(aop(d), aop(sun))[0]) < 0.5
 
@@ -65,27 +64,34 @@ def test_zero_outside_the_window_and_fading_to_zero_at_its_edge():
     assert i[0] > i[1] > i[2] > i[3] and i[3] < 0.03 * i[0]
 
 
-def test_table_matches_the_direct_evaluation():
-    """table_stokes (trilinear on the response grid) vs direct_skylight_local at each pixel's direction."""
-    tab = direct_skylight_table()
-    zen, phi, inside = (np.asarray(a) for a in pixel_polar(CAM))
-    e, h, delta = 37.0, 130.0, 0.75
-    comp = np.asarray(table_stokes(jnp.asarray(tab.values), e, h, CAM))
-    M = comp[..., 0, :] + delta * comp[..., 1, :]
-    S = np.asarray(table_stokes_at(jnp.asarray(tab.values), e, h, zen, phi))
-    S = S[..., 0, :] + delta * S[..., 1, :]
-    i, _, _ = direct_skylight_local(e, zen, np.mod(phi - h, 360.0), dolp_max=delta)
-    m = inside & (zen < THETA_C - 3.0)
-    np.testing.assert_allclose(M[m], S[m], rtol=1e-5, atol=1e-7)       # the two table paths agree
-    np.testing.assert_allclose(M[..., 0][m], np.asarray(i)[m], rtol=0.02)
-    assert np.allclose(M[~inside], 0.0)
+@pytest.mark.parametrize("e, h, delta", [(37.0, 130.0, 0.75), (4.0, -20.0, 0.3), (82.0, 250.0, 1.0)])
+def test_the_camera_image_is_the_term_at_each_pixel_or_its_footprint_mean_at_the_windows_edge(e, h, delta):
+    """direct_skylight_stokes (per-camera constants) against direct_skylight_stokes_at, which evaluates
+    direct_skylight_local from scratch: at each pixel's centre where its footprint lies on one side of θc,
+    and as the mean over a 6x6 grid of footprint points where θc crosses it (a pixel records the mean
+    radiance over its footprint). Exactly 0 where the whole footprint is outside the window."""
+    cam = FisheyeCamera.square(48, 185.0)
+    zen, phi, inside = (np.asarray(a) for a in pixel_polar(cam))
+    M = np.asarray(jax.jit(lambda a, b, d: direct_skylight_stokes(a, b, cam, dolp_max=d))(e, h, delta))  # as fitted
+    pts = [(np.asarray(z), np.asarray(p)) for z, p, _ in
+           (pixel_polar(cam, ((i + 0.5) / 6 - 0.5, (j + 0.5) / 6 - 0.5)) for i in range(6) for j in range(6))]
+    seen = np.stack([z < THETA_C for z, _ in pts])
+    edge = inside & seen.any(0) & ~seen.all(0)
+    whole = inside & seen.all(0)
+    assert edge.sum() > 20 and whole.sum() > 100                           # the edge runs through this image
+    S = np.asarray(direct_skylight_stokes_at(e, h, zen, phi, dolp_max=delta))
+    np.testing.assert_allclose(M[whole], S[whole], rtol=1e-4, atol=2e-6)
+    F = np.mean([np.asarray(direct_skylight_stokes_at(e, h, z, p, dolp_max=delta)) for z, p in pts], axis=0)
+    np.testing.assert_allclose(M[edge], F[edge], rtol=1e-4, atol=2e-6)
+    assert (M[whole][:, 0] > 0).all() and (M[edge][:, 0] > 0).all() and (M[~(whole | edge)] == 0).all()
+    assert M[edge][:, 0].max() < 0.8 * M[whole & (zen < 10.0)][:, 0].min()   # Fresnel fall, footprint part outside
 
 
 @pytest.mark.parametrize("e, az, hd", [(30.0, 100.0, 10.0), (8.0, 20.0, 90.0)])
 def test_direct_skylight_matches_the_sky_only_mitsuba_render(e, az, hd):
     """Inside the window the sky-only render is the direct sky: AoP within 0.5° RMS of the model beyond
     the render's noise, DoLP within 2 %, intensity within 3 % (attenuation exp(−0.02 m⁻¹ · 1 m / cos θ)
-    and the ~1 % scattered light are left out of the model). Measured 2026-12-21: 0.08° and 0.07° RMS,
+    and the ~1 % scattered light are left out of the model). Measured 2026-12-21 (per-pixel term): 0.04° and 0.00° RMS,
     DoLP to 0.2 %, intensity ratio 0.988."""
     from render.mitsuba_setup import setup_mitsuba
     from render.scene import SceneSettings, WaterScene
@@ -98,8 +104,7 @@ def test_direct_skylight_matches_the_sky_only_mitsuba_render(e, az, hd):
     sc.params["sun.irradiance"] = 0.0
     sc.params.update()
     R1, R2 = sc.render(spp=512, seed=21), sc.render(spp=512, seed=22)
-    D = np.asarray(table_stokes(jnp.asarray(direct_skylight_table().values), e, az - hd, CAM))
-    M = D[..., 0, :] + 0.75 * D[..., 1, :]
+    M = np.asarray(direct_skylight_stokes(e, az - hd, CAM, dolp_max=0.75))
     zen, _, inside = (np.asarray(a) for a in pixel_polar(CAM))
     m = inside & (zen < THETA_C - 7.0)
     R = 0.5 * (R1 + R2)
@@ -117,3 +122,10 @@ def test_direct_skylight_matches_the_sky_only_mitsuba_render(e, az, hd):
     p_m = np.median(np.hypot(Mm[:, 1], Mm[:, 2]) / Mm[:, 0])
     assert abs(p_m / p_r - 1.0) < 0.02
     assert abs(np.median(Rm[:, 0] / Mm[:, 0]) - 1.0) < 0.03
+    # The window's edge: pixels whose footprint θc crosses record its mean. Mean intensity per band
+    # within 5 % (measured 2026-12-21 at 32 px, 1024 spp: 1.7 % and 1.3 %; a table of the term on the
+    # 2° zenith grid, sampled at pixel centres, was 33 % high and 23 % low).
+    for lo, hi in ((47.5, THETA_C), (THETA_C, 50.0)):
+        band = inside & (zen >= lo) & (zen < hi)
+        assert band.sum() >= 8
+        assert abs(R[band][:, 0].mean() / M[band][:, 0].mean() - 1.0) < 0.05, (lo, hi)
