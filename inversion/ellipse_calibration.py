@@ -124,7 +124,7 @@ class EllipseCalibration:
 
 
 #: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only
-#: (64 days; robust: fits of the per-pixel direct sky, fit code id 7140813bc1a89670, chosen 2026-12-21;
+#: (64 days; robust: fits of the per-pixel direct sky, fit code id 1f4af3f67648f709, chosen 2026-12-21;
 #: analytic: fits of commit f9e7016, fit code id a78ae156cb48aaea, unchanged when re-chosen then).
 CALIBRATIONS: dict[str, EllipseCalibration] = {
     "robust": EllipseCalibration("robust", floor_km=3.668016172818685, radius_1sigma=0.19375075874208433,
