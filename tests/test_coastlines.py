@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "make_coastlines.py"
+from load_script import load_script
+
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("make_coastlines", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("scripts/make_coastlines.py")
 
 
 def _polygon_record(number: int, rings: list[np.ndarray]) -> bytes:
