@@ -173,12 +173,18 @@ def shown_path(path) -> str:
 
 
 def git_commit(root: str | Path | None = None) -> dict[str, Any]:
-    """The checkout's commit and whether its tracked files differ from it (None outside git)."""
+    """The checkout's commit and whether its tracked files differ from it (None outside git).
+
+    Files under ``results/`` are left out of that test: they are what runs
+    write (several protocols running from one checkout rewrite each other's
+    reports and figures), not what made them.
+    """
     root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
                              timeout=10).stdout.strip() or None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":(exclude)results"], cwd=root,
                                capture_output=True, text=True, timeout=30).stdout.strip() != ""
     except (OSError, subprocess.SubprocessError):
         return {"commit": None, "dirty": None}

@@ -135,3 +135,26 @@ def test_error_circle_is_at_the_radius_and_coastlines_load():
     # The Natural Earth file as shipped: 288 rings, 10,643 vertices (polargeo/data/README.md), all on the globe.
     assert len(rings) == 288 and len(pts) == 10643
     assert np.all(np.abs(pts[:, 0]) <= 180.0) and np.all(np.abs(pts[:, 1]) <= 90.0)
+
+
+def test_a_report_is_dirty_for_a_changed_source_but_not_for_rewritten_results(tmp_path):
+    """git_commit's ``dirty``: a modified tracked source file sets it; a modified tracked file under
+    results/ (what a run writes, e.g. a protocol running beside another) does not."""
+    import subprocess
+
+    from polargeo.results import git_commit
+
+    def git(*a):
+        subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "report.json").write_text("{}")
+    (tmp_path / "model.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    assert git_commit(tmp_path)["dirty"] is False
+    (tmp_path / "results" / "report.json").write_text('{"rows": []}')
+    assert git_commit(tmp_path)["dirty"] is False
+    (tmp_path / "model.py").write_text("x = 2\n")
+    assert git_commit(tmp_path)["dirty"] is True
