@@ -76,6 +76,7 @@ def main(argv: list[str]) -> int:
         print(f"{d['parameter']:28s} {d['rho']:+6.2f} {d['p']:7.4f}  {d['median_km_low_half']:7.1f} / "
               f"{d['median_km_high_half']}")
     if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
         write_json(Path(out), {"command": "python scripts/error_drivers.py " + " ".join(argv),
                                "git_commit": git_commit(ROOT)["commit"], "estimator": est, "sources": sources,
                                "n": len(rows), "drivers": table})
