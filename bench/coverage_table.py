@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[0] = str(ROOT)
 
 
 def _pct(x) -> str:
@@ -83,4 +82,7 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    # Run as a script, the project root comes first on the path (bench/ holds a render.py); imported
+    # (by the tests) it leaves the importer's path alone.
+    sys.path[0] = str(ROOT)
     sys.exit(main(sys.argv[1:]))
