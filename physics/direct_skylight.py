@@ -53,12 +53,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from physics.fisheye import FisheyeCamera, pixel_polar
-from physics.fresnel import transmission_mueller
 from physics.single_scattering import _view_geometry
 from physics.single_scattering_steps import frame_rotation
-from physics.sky_dome import _sun_air, horizontal_basis, rayleigh_sky_stokes, transmitted_sky_stokes
+from physics.sky_dome import (_sun_air, horizontal_basis, rayleigh_sky_stokes, transmitted_radiance_mueller,
+                              transmitted_sky_stokes)
 from physics.snell import N_WATER, critical_angle_deg
 from physics.stokes import rotate_linear_components
+
+
+def _beam_in_air(geom, zen, n_water: float):
+    """(inside the window, ω_a, θa [°]) of the sky beam seen along each view of ``geom`` (zenith ``zen`` [°])."""
+    with jax.ensure_compile_time_eval():
+        theta_c = float(critical_angle_deg(n_water))
+    inside = zen < theta_c
+    sin_a = jnp.clip(float(n_water) * jnp.sin(jnp.radians(zen)), 0.0, 1.0)
+    scale = jnp.where(inside, float(n_water), 0.0)            # horizontal part grows by sin θa / sin θw = n
+    to_air = (geom.view[0] * scale, geom.view[1] * scale, jnp.sqrt(1.0 - sin_a * sin_a))
+    return inside, to_air, jnp.degrees(jnp.arcsin(sin_a))
 
 
 def direct_skylight_local(sun_elevation_deg, zenith_deg, dphi_deg, *, dolp_max=0.75, n_water: float = N_WATER):
@@ -83,13 +94,7 @@ def direct_skylight_local(sun_elevation_deg, zenith_deg, dphi_deg, *, dolp_max=0
     """
     zen = jnp.asarray(zenith_deg)
     geom = _view_geometry(zen, jnp.asarray(dphi_deg))
-    with jax.ensure_compile_time_eval():
-        theta_c = float(critical_angle_deg(n_water))
-    inside = zen < theta_c
-    sin_a = jnp.clip(float(n_water) * jnp.sin(jnp.radians(zen)), 0.0, 1.0)
-    scale = jnp.where(inside, float(n_water), 0.0)            # horizontal part grows by sin θa / sin θw = n
-    to_air = (geom.view[0] * scale, geom.view[1] * scale, jnp.sqrt(1.0 - sin_a * sin_a))
-    theta_a = jnp.degrees(jnp.arcsin(sin_a))
+    inside, to_air, theta_a = _beam_in_air(geom, zen, n_water)
     e_s, e_p, (i, q, u) = transmitted_sky_stokes(geom.view, to_air, theta_a, sun_elevation_deg, 0.0, dolp_max,
                                                  n_water)
     q, u = rotate_linear_components(q, u, *frame_rotation(e_s, e_p, geom.e_theta))
@@ -138,14 +143,12 @@ def _beam_constants(zenith_deg, phi_deg, n_water: float) -> np.ndarray:
     with jax.ensure_compile_time_eval(), jax.enable_x64(True):
         zen = jnp.asarray(zenith_deg, dtype=jnp.float64)
         geom = _view_geometry(zen, jnp.asarray(phi_deg, dtype=jnp.float64))
-        window = np.asarray(zen) < float(critical_angle_deg(n_water))
-        sin_a = jnp.clip(float(n_water) * jnp.sin(jnp.radians(zen)), 0.0, 1.0)
-        scale = jnp.where(window, float(n_water), 0.0)
-        to_air = (geom.view[0] * scale, geom.view[1] * scale, jnp.sqrt(1.0 - sin_a * sin_a))
+        window, to_air, theta_a = _beam_in_air(geom, zen, n_water)
+        window = np.asarray(window)
         fallback = (jnp.ones_like(zen), jnp.zeros_like(zen), jnp.zeros_like(zen))
         e_s, e_p_w = horizontal_basis(geom.view, fallback)
         _, e_p_a = horizontal_basis(to_air, fallback)
-        m = transmission_mueller(jnp.degrees(jnp.arcsin(sin_a)), 1.0, n_water) * (float(n_water) ** 2 / np.pi)
+        m = transmitted_radiance_mueller(theta_a, n_water)
         rot = frame_rotation(e_s, e_p_w, geom.e_theta)
         cols = [*to_air, *e_s, *e_p_a, m[..., 0, 0], m[..., 0, 1], m[..., 1, 0], m[..., 1, 1], m[..., 2, 2],
                 *rot, geom.cos_2phi, -geom.sin_2phi]

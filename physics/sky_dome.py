@@ -112,12 +112,21 @@ def transmitted_sky_stokes(to_source_water, to_source_air, theta_air_deg, sun_el
     _, e_p_a = horizontal_basis(sa, fallback)
     i_a, q_a, u_a = rayleigh_sky_stokes(sa, _sun_air(sun_elevation_deg, sun_heading_deg), e_s, e_p_a,
                                         dolp_max)
-    m = transmission_mueller(jnp.asarray(theta_air_deg), 1.0, n_water)
-    gain = float(n_water) ** 2 / np.pi
-    i_w = gain * (m[..., 0, 0] * i_a + m[..., 0, 1] * q_a)
-    q_w = gain * (m[..., 1, 0] * i_a + m[..., 1, 1] * q_a)
-    u_w = gain * m[..., 2, 2] * u_a
+    m = transmitted_radiance_mueller(theta_air_deg, n_water)
+    i_w = m[..., 0, 0] * i_a + m[..., 0, 1] * q_a
+    q_w = m[..., 1, 0] * i_a + m[..., 1, 1] * q_a
+    u_w = m[..., 2, 2] * u_a
     return e_s, e_p_w, (i_w, q_w, u_w)
 
 
-__all__ = ["horizontal_basis", "rayleigh_sky_stokes", "transmitted_sky_stokes"]
+def transmitted_radiance_mueller(theta_air_deg, n_water: float = N_WATER):
+    """n² M_T(θa) / π [..., 4, 4]: sky radiance in air per unit sky ratio → radiance just below the surface.
+
+    The Fresnel transmission Mueller matrix for incidence θa [°] from air
+    (Born & Wolf 1999, §1.5.3) with the n² radiance gain (Mobley 1994, §4.1)
+    and the 1/π of a sky of radiance r·E/π.
+    """
+    return transmission_mueller(jnp.asarray(theta_air_deg), 1.0, n_water) * (float(n_water) ** 2 / np.pi)
+
+
+__all__ = ["horizontal_basis", "rayleigh_sky_stokes", "transmitted_radiance_mueller", "transmitted_sky_stokes"]
