@@ -74,9 +74,9 @@ RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 32          # sequences per development world (2 x 32 = 64: the 39 % radius of 32 days is ±9 points)
 N_TEST = 25         # sequences per reported world (4 x 25 = 100)
 #: Draw ids: world w_i of draw d takes its days from default_rng(1000·d + w_i) (and names them
-#: ``WORLD_dD_K`` for d > 1). Draws 1 and 2 of the held-out worlds were reported before: spent.
+#: ``WORLD_dD_K`` for d > 1). Draws 1–3 of the held-out worlds were reported before: spent.
 DEV_DRAW = 1
-HELD_OUT_DRAW = 3
+HELD_OUT_DRAW = 4
 #: Packages whose sources a fit runs (hashed into the fit cache's key); the calibration is applied after.
 FIT_CODE = ("formats", "inversion", "physics", "polargeo")
 FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py",)

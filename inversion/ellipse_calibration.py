@@ -124,11 +124,11 @@ class EllipseCalibration:
 
 
 #: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only
-#: (64 days; robust: fits of the per-pixel direct sky, fit code id 1f4af3f67648f709, chosen 2026-12-21;
-#: analytic: fits of commit f9e7016, fit code id a78ae156cb48aaea, unchanged when re-chosen then).
+#: (64 days; robust: fits with the sun's halo, fit code id d74a2c07d09d6471, chosen 2026-12-21;
+#: analytic: fits of commit f9e7016, fit code id a78ae156cb48aaea, unchanged when re-chosen since).
 CALIBRATIONS: dict[str, EllipseCalibration] = {
-    "robust": EllipseCalibration("robust", floor_km=3.668016172818685, radius_1sigma=0.19375075874208433,
-                                 radius_2sigma=0.49137140506863475, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
+    "robust": EllipseCalibration("robust", floor_km=0.0, radius_1sigma=0.2479227413841081,
+                                 radius_2sigma=0.611962835462416, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
     "analytic": EllipseCalibration("analytic", floor_km=3.363585661014858, radius_1sigma=0.22360727994804724,
                                    radius_2sigma=0.518753459950213, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
 }

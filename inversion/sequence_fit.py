@@ -12,6 +12,10 @@ the light that a real water and sky add to it, each a physics term:
   r = πL/E_sun (its unpolarized part stands for an overcast sky and for the
   diffuse, multiply scattered light: both send an azimuthally symmetric
   pattern);
+* sunlight scattered more than once (:mod:`physics.sun_halo`): the refracted
+  sun spread into a halo by k forward scatterings (HG(gᵏ) about the beam)
+  and scattered once more toward the camera, the orders weighted as the
+  Poisson series τᵏ/k! of the path's scattering optical depth τ;
 * the sky seen directly through Snell's window (:mod:`physics.direct_skylight`),
   the same sky refracted straight to the camera, weighted by w: in clear,
   shallow water it outshines everything scattered inside the window. It is
@@ -20,9 +24,10 @@ the light that a real water and sky add to it, each a physics term:
 
 Modelled Stokes (S1, S2) per pixel::
 
-    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h) + w·D(e, h; δ)
+    S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h)
+        + Σₖ τᵏ/k!·[(1 − f) Hₖᵐ + f Hₖᵖ](e, h) + w·D(e, h; δ)
 
-Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w). The fit
+Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w, τ). The fit
 starts from today's pure-water frame fit (grid search, two starts) and
 alternates (block coordinate descent, each block an optimistix
 Levenberg–Marquardt with ``throw=False``): frames given θ (the vmapped,
@@ -50,7 +55,11 @@ a logistic map and a weak pull toward a centre):
   (c = 0.4, b = 0.22 m⁻¹, r = 0.15), ≈ 0.002 for coastal water 2 m deep
   (c = 2.4, b = 2.0 m⁻¹). It is not tied to r: the fit drives r toward 0
   in waters whose scattered sky it cannot place, and a direct sky tied to
-  r would vanish with it.
+  r would vanish with it;
+* τ ∈ [0, 5], centre 0.3 — the scattering optical depth b·ℓ of the path
+  (ℓ as above): ≈ 0.2 in a clear lake 1 m deep, ≈ 0.8 in coastal water
+  1 m deep, a few in turbid water (what sun-only Mitsuba renders are fitted
+  with, tests/test_sun_halo.py).
 
 References
 ----------
@@ -85,15 +94,16 @@ from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
 from physics.snell import N_WATER
+from physics.sun_halo import HALO_ORDERS, halo_table
 from physics.surface_tilt import in_tilted_frame
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
-NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky")
+NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky", "sun_halo")
 BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
-          "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0)}
+          "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0), "sun_halo": (0.0, 5.0)}
 PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6,
-                "direct_sky": 0.5}
+                "direct_sky": 0.5, "sun_halo": 0.3}
 PRIOR_LOGIT_SIGMA = 2.0
 #: Alternation rounds (frames | nuisances) after the first frame fit.
 DEFAULT_ROUNDS = 2
@@ -116,7 +126,7 @@ def _unbounded(values) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True)
 class RobustModel:
-    """Sun (molecules + particles) + scattered (tabulated) and direct (per pixel) Rayleigh skylight.
+    """Sun (molecules + particles), its halo and scattered skylight (tabulated), direct skylight (per pixel).
 
     ``margs = (t, sky)``: the nuisances' logits and :func:`sky_table` (or :func:`combined_sky`).
     """
@@ -129,7 +139,7 @@ class RobustModel:
     def stokes(self, e, h, camera, margs):
         """Modelled (S0, S1, S2) [H, W, 3] at one sun (elevation [°], heading [°]) in the camera frame."""
         t, sky = margs
-        f, p_max, _, delta, w = (_bounded(t)[i] for i in range(5))
+        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(len(NUISANCES)))
         water = dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
                      particle_p_max=p_max, depolarization=WATER_RHO)
         if not any(self.surface_tilt):
@@ -150,14 +160,21 @@ class RobustModel:
         return _unit_aop(self.stokes(e, h, camera, margs))
 
 
+#: Components of :func:`sky_table`: the scattered sky's 4, then the halo's (molecules, particles) per order.
+TABLE_COMPONENTS = 4 + 2 * HALO_ORDERS
+
+
 def _sky_term(k, t):
-    """The scattered sky's components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
+    """The tabulated components [..., K, 3] weighted by θ (K = 1: already combined, :func:`combined_sky`)."""
     if k.shape[-2] == 1:
         return k[..., 0, :]
-    if k.shape[-2] != 4:   # JAX clamps out-of-range indices: another table would pass silently
-        raise ValueError(f"the sky table needs 4 components (sky_table), got {k.shape[-2]}")
-    f, _, r, delta, _ = (_bounded(t)[i] for i in range(5))
-    return r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
+    if k.shape[-2] != TABLE_COMPONENTS:   # JAX clamps out-of-range indices: another table would pass silently
+        raise ValueError(f"the sky table needs {TABLE_COMPONENTS} components (sky_table), got {k.shape[-2]}")
+    f, _, r, delta, _, tau = (_bounded(t)[i] for i in range(len(NUISANCES)))
+    sky = r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
+    halo = sum(tau ** j / math.factorial(j) * ((1.0 - f) * k[..., 2 + 2 * j, :] + f * k[..., 3 + 2 * j, :])
+               for j in range(1, HALO_ORDERS + 1))
+    return sky + halo
 
 
 def combined_sky(t, sky):
@@ -167,13 +184,14 @@ def combined_sky(t, sky):
 
 @functools.lru_cache(maxsize=4)
 def _sky_values(n_water: float, x64: bool) -> np.ndarray:
-    """:func:`sky_table` [E, T, A, 4, 3], kept between processes (its quadrature takes seconds)."""
-    return cached_array("skylight_table", (n_water, x64), lambda: sky_table(n_water))
+    """:func:`sky_table` [E, T, A, K, 3], kept between processes (its quadratures take a minute)."""
+    return cached_array("sky_and_halo_table", (n_water, x64, HALO_ORDERS), lambda: sky_table(n_water))
 
 
 def sky_table(n_water: float = N_WATER) -> np.ndarray:
-    """The model's scattered-sky components [E, T, A, 4, 3]: (δ = 0, ∂/∂δ) × (molecules, particles)."""
-    return np.asarray(skylight_table(n_water).values)
+    """The model's tabulated components [E, T, A, K, 3]: the scattered sky, (δ = 0, ∂/∂δ) × (molecules,
+    particles), then the sun's halo, (molecules, particles) for each order k = 1 … ``HALO_ORDERS``."""
+    return np.concatenate([skylight_table(n_water).values, halo_table(n_water).values], axis=-2)
 
 
 #: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).

@@ -17,7 +17,8 @@ from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_seque
 from physics.fisheye import FisheyeCamera
 
 CAM = FisheyeCamera.square(32)
-TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7, "direct_sky": 1.2}
+TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7, "direct_sky": 1.2,
+        "sun_halo": 0.6}
 ELEV = np.array([12.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 78.0])
 HEAD = np.array([100.0, 110.0, 125.0, 145.0, 180.0, 220.0, 245.0, 260.0])
 
@@ -31,10 +32,11 @@ def synthetic_sequence():
 
 
 def test_full_model_frames_reduce_the_pure_water_bias():
-    """Regression snapshot of this synthetic sequence (measured 2026-12-21, with the direct sky in the
-    model and in the frames, w = 1.2): RMS elevation error pure-water fit 4.5°, alternation (default)
-    1.3°, joint nuisance step 0.43° (the residual is the priors' pull on weakly identified p_max and w:
-    fitted 0.41 and 0.71 against 0.35 and 1.2)."""
+    """Regression snapshot of this synthetic sequence (measured 2026-12-21, with the direct sky and the
+    sun's halo in the model and in the frames, w = 1.2, τ = 0.6): RMS elevation error pure-water fit
+    4.5°, alternation (default) 0.83°, joint nuisance step 0.32° (the residual is the priors' pull on
+    weakly identified nuisances: the sky ratio and the halo trade off, fitted r = 0.23 and τ = 0.39
+    against 0.3 and 0.6; w 0.67 against 1.2)."""
     S = synthetic_sequence()
     rms = lambda fit: float(np.sqrt(np.mean((fit.elevation_deg - ELEV) ** 2)))  # noqa: E731
     old = rms(fit_frames(S, CAM, fit_size=None))
@@ -43,7 +45,7 @@ def test_full_model_frames_reduce_the_pure_water_bias():
     assert old > 3.0
     assert rms(alt) < 0.6 * old
     assert rms(joint.frames) < 0.8
-    assert abs(joint.nuisances["sky_ratio"] - TRUE["sky_ratio"]) < 0.05
+    assert abs(joint.nuisances["sky_ratio"] - TRUE["sky_ratio"]) < 0.1
     assert not alt.frames.no_signal.any()
     assert [h["round"] for h in alt.history] == list(range(len(alt.history)))
 
