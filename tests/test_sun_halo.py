@@ -126,3 +126,21 @@ def test_the_halo_explains_multiple_scattering_in_a_sun_only_render():
     print(f"AoP RMS: sun term {rms(0.0):.2f}°, with the halo {best.fun:.2f}° at τ = {best.x:.2f}")
     assert best.fun < 0.8 * rms(0.0)
     assert 0.5 < best.x < 3.0
+
+
+def test_validation_script_recovers_the_halo_of_a_model_frame():
+    """scripts/halo_validation.py's per-frame fit on a frame made by the model itself (sun term + halo at
+    τ = 0.8, coastal f): τ comes back and the full model fits to ≪ 1°; the sun term alone does not."""
+    from load_script import load_script
+
+    fit_case = load_script("scripts/halo_validation.py").fit_case
+    e, f, tau = 30.0, 0.999, 0.8
+    ss = np.asarray(single_scattering_stokes(e, 0.0, CAM, particle_fraction=f, particle_g=0.924,
+                                             particle_p_max=0.5))[..., :3]
+    h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, CAM))
+    halo = sum(tau ** (k + 1) / math.factorial(k + 1) * ((1 - f) * h[..., 2 * k, :] + f * h[..., 2 * k + 1, :])
+               for k in range(HALO_ORDERS))
+    out = fit_case(ss + halo, ss, e, f)
+    assert out["tau"] == pytest.approx(tau, rel=0.05)
+    assert out["sun+sky0+halo"] < 0.05 and out["free orders"] < 0.05
+    assert out["sun"] > 1.0 and out["single_render_vs_sun_deg"] == 0.0
