@@ -94,7 +94,7 @@ from physics.fisheye import FisheyeCamera, pixel_polar
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
 from physics.snell import N_WATER
-from physics.sun_halo import HALO_ORDERS, halo_table
+from physics.sun_halo import HALO_ORDERS, halo_stokes, halo_table
 from physics.surface_tilt import in_tilted_frame
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
@@ -172,9 +172,7 @@ def _sky_term(k, t):
         raise ValueError(f"the sky table needs {TABLE_COMPONENTS} components (sky_table), got {k.shape[-2]}")
     f, _, r, delta, _, tau = (_bounded(t)[i] for i in range(len(NUISANCES)))
     sky = r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
-    halo = sum(tau ** j / math.factorial(j) * ((1.0 - f) * k[..., 2 + 2 * j, :] + f * k[..., 3 + 2 * j, :])
-               for j in range(1, HALO_ORDERS + 1))
-    return sky + halo
+    return sky + halo_stokes(k[..., 4:, :], tau, f)
 
 
 def combined_sky(t, sky):

@@ -48,12 +48,13 @@ References
 from __future__ import annotations
 
 import functools
+import math
 
 import jax.numpy as jnp
 import numpy as np
 
 from physics.single_scattering import _view_geometry
-from physics.single_scattering_steps import _cross, incident_stokes, refracted_sun_direction
+from physics.single_scattering_steps import _cross, incident_stokes, refracted_sun_direction, refraction_basis
 from physics.skylight import (TABLE_PARTICLE_G, TABLE_PARTICLE_P_MAX, WATER_RHO, ResponseTable, scattered_from_sources,
                               tabulate)
 from physics.snell import N_WATER
@@ -113,7 +114,8 @@ def halo_sources(sun_elevation_deg, order: int, *, g: float = TABLE_PARTICLE_G, 
     mu, alpha, wt = (jnp.asarray(a) for a in (mu, alpha, wt))
     s = refracted_sun_direction(sun_elevation_deg, 0.0, n_water)
     s = tuple(s[..., i] for i in range(3))
-    a = (jnp.ones_like(s[0]), jnp.zeros_like(s[0]), jnp.zeros_like(s[0]))   # the sun's e_s (heading 0) ⟂ s
+    a, _ = refraction_basis(0.0, s)                                        # the sun's e_s ⟂ s
+    a = tuple(jnp.broadcast_to(c, s[0].shape) for c in a)
     b = _cross(s, a)
     sin_p = jnp.sqrt(jnp.clip(1.0 - mu * mu, 0.0, 1.0))
     ca, sa = jnp.cos(alpha), jnp.sin(alpha)
@@ -167,6 +169,19 @@ def halo_components(order: int) -> tuple:
     return (f"halo{int(order)}_mol", f"halo{int(order)}_par")
 
 
+def halo_orders(components, particle_fraction) -> list:
+    """Per order k, (1 − f)·Hₖᵐ + f·Hₖᵖ [..., 3] from :func:`halo_table` components [..., 2K, 3]."""
+    f = particle_fraction
+    return [(1.0 - f) * components[..., 2 * k, :] + f * components[..., 2 * k + 1, :]
+            for k in range(components.shape[-2] // 2)]
+
+
+def halo_stokes(components, tau, particle_fraction):
+    """S_ms = Σₖ τᵏ/k!·[(1 − f) Hₖᵐ + f Hₖᵖ] [..., 3] (module docstring) from :func:`halo_table` components."""
+    return sum(tau ** (k + 1) / math.factorial(k + 1) * h
+               for k, h in enumerate(halo_orders(components, particle_fraction)))
+
+
 @functools.lru_cache(maxsize=4)
 def halo_table(n_water: float = N_WATER, orders: int = HALO_ORDERS, n_angle: int = 20,
                n_azimuth: int = 30) -> ResponseTable:
@@ -185,5 +200,5 @@ def halo_table(n_water: float = N_WATER, orders: int = HALO_ORDERS, n_angle: int
     return tabulate(fn, names)
 
 
-__all__ = ["HALO_ORDERS", "halo_components", "halo_quadrature", "halo_sources", "halo_table", "hg_quantile",
-           "scattered_halo_local"]
+__all__ = ["HALO_ORDERS", "halo_components", "halo_orders", "halo_quadrature", "halo_sources", "halo_stokes",
+           "halo_table", "hg_quantile", "scattered_halo_local"]

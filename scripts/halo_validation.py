@@ -27,7 +27,6 @@ Usage::
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -59,7 +58,7 @@ def fit_case(full, single, e: float, f: float) -> dict:
     from physics.fisheye import FisheyeCamera, pixel_polar
     from physics.single_scattering import single_scattering_stokes
     from physics.skylight import skylight_table, table_stokes
-    from physics.sun_halo import HALO_ORDERS, halo_table
+    from physics.sun_halo import halo_orders, halo_stokes, halo_table
 
     cam = FisheyeCamera.square(full.shape[0], 185.0)
     m = np.asarray(pixel_polar(cam)[2]).astype(bool)
@@ -67,7 +66,7 @@ def fit_case(full, single, e: float, f: float) -> dict:
                                              particle_p_max=0.5))[..., :3]
     h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, cam))
     sky0 = np.asarray(table_stokes(jnp.asarray(skylight_table().values), e, 0.0, cam))[..., 2, :]
-    orders = [(1 - f) * h[..., 2 * k, :] + f * h[..., 2 * k + 1, :] for k in range(HALO_ORDERS)]
+    orders = halo_orders(h, f)
     dolp = np.hypot(full[..., 1], full[..., 2]) / np.maximum(full[..., 0], 1e-12)
     w = np.sqrt(np.clip(dolp, 0.0, 1.0))[m]
     co, so = _unit(full)
@@ -75,10 +74,9 @@ def fit_case(full, single, e: float, f: float) -> dict:
     def model(p, kind):
         S = ss + (np.exp(p[0]) * sky0 if kind != "sun" else 0.0)
         if kind == "sun+sky0+halo":
-            tau = np.exp(p[1])
-            S = S + sum(tau ** (k + 1) / math.factorial(k + 1) * orders[k] for k in range(HALO_ORDERS))
+            S = S + halo_stokes(h, np.exp(p[1]), f)
         if kind == "free orders":
-            S = S + sum(np.exp(p[1 + k]) * orders[k] for k in range(HALO_ORDERS))
+            S = S + sum(np.exp(p[1 + k]) * o for k, o in enumerate(orders))
         return S
 
     def res(p, kind):
@@ -87,7 +85,7 @@ def fit_case(full, single, e: float, f: float) -> dict:
 
     out = {"single_render_vs_sun_deg": round(_aop_rms(single, ss, dolp, m), 2)}
     for kind, p0 in (("sun", []), ("sun+sky0", [-2.0]), ("sun+sky0+halo", [-2.0, -1.0]),
-                     ("free orders", [-2.0] + [-1.0] * HALO_ORDERS)):
+                     ("free orders", [-2.0] + [-1.0] * len(orders))):
         p = least_squares(res, p0, args=(kind,)).x if p0 else np.zeros(0)
         out[kind] = round(_aop_rms(model(p, kind), full, dolp, m), 2)
         if kind == "sun+sky0+halo":

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from physics.fisheye import FisheyeCamera, pixel_polar
-from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
+from physics.phase_functions import henyey_greenstein
+from physics.single_scattering import _view_geometry, single_scattering_stokes, single_scattering_stokes_at
+from physics.single_scattering_steps import refracted_sun_direction
 from physics.skylight import _in_image_frame, table_stokes, tabulate
-from physics.sun_halo import HALO_ORDERS, halo_quadrature, halo_table, hg_quantile, scattered_halo_local
+from physics.sun_halo import halo_quadrature, halo_stokes, halo_table, hg_quantile, scattered_halo_local
 
 CAM = FisheyeCamera.square(32)
 
@@ -29,7 +31,7 @@ def test_hg_quantile_is_the_inverse_cdf():
     """The HG cumulative distribution from μ = −1, integrated numerically, gives back ξ."""
     g = 0.8
     mu = np.linspace(-1.0, 1.0, 200001)
-    p = 0.5 * (1 - g * g) / (1 + g * g - 2 * g * mu) ** 1.5            # HG density in μ (∫ dμ = 1)
+    p = 2 * np.pi * np.asarray(henyey_greenstein(mu, g))                # HG density in μ (∫ dμ = 1)
     cdf = np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(mu))])
     for xi in (0.1, 0.5, 0.9):
         assert np.interp(hg_quantile(xi, g), mu, cdf) == pytest.approx(xi, abs=1e-4)
@@ -84,10 +86,8 @@ def test_an_unspread_halo_is_the_sun_term():
 
 def _angle_from_sun(e, h, zen, phi):
     """Angle [°] between views (zenith, image polar angle [°]) and the refracted sun (elevation e, heading h)."""
-    tw = np.arcsin(np.cos(np.radians(e)) / 1.333)
-    z, p = np.radians(zen), np.radians(phi)
-    v = np.stack([np.sin(z) * np.sin(p), np.sin(z) * np.cos(p), np.cos(z)], -1)
-    s = np.array([np.sin(tw) * np.sin(np.radians(h)), np.sin(tw) * np.cos(np.radians(h)), np.cos(tw)])
+    v = np.stack([np.asarray(c) for c in _view_geometry(zen, phi, np).view], -1)
+    s = np.asarray(refracted_sun_direction(e, h))
     return np.degrees(np.arccos(np.clip(v @ s, -1.0, 1.0)))
 
 
@@ -113,12 +113,11 @@ def test_the_halo_explains_multiple_scattering_in_a_sun_only_render():
     ss = np.asarray(single_scattering_stokes(e, 0.0, CAM, particle_fraction=f, particle_g=0.924,
                                              particle_p_max=0.5))[..., :3]
     h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, CAM))
-    orders = [(1 - f) * h[..., 2 * k, :] + f * h[..., 2 * k + 1, :] for k in range(HALO_ORDERS)]
     _, _, inside = (np.asarray(a) for a in pixel_polar(CAM))
     dolp = np.hypot(full[..., 1], full[..., 2]) / np.maximum(full[..., 0], 1e-12)
 
     def rms(tau):
-        model = ss + sum(tau ** (k + 1) / math.factorial(k + 1) * orders[k] for k in range(HALO_ORDERS))
+        model = ss + halo_stokes(h, tau, f)
         d = np.angle(np.exp(2j * (_aop(full) - _aop(model)))) / 2
         return float(np.degrees(np.sqrt(np.sum((dolp * d**2)[inside]) / np.sum(dolp[inside]))))
 
@@ -138,9 +137,7 @@ def test_validation_script_recovers_the_halo_of_a_model_frame():
     ss = np.asarray(single_scattering_stokes(e, 0.0, CAM, particle_fraction=f, particle_g=0.924,
                                              particle_p_max=0.5))[..., :3]
     h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, CAM))
-    halo = sum(tau ** (k + 1) / math.factorial(k + 1) * ((1 - f) * h[..., 2 * k, :] + f * h[..., 2 * k + 1, :])
-               for k in range(HALO_ORDERS))
-    out = fit_case(ss + halo, ss, e, f)
+    out = fit_case(ss + halo_stokes(h, tau, f), ss, e, f)
     assert out["tau"] == pytest.approx(tau, rel=0.05)
     assert out["sun+sky0+halo"] < 0.05 and out["free orders"] < 0.05
     assert out["sun"] > 1.0 and out["single_render_vs_sun_deg"] == 0.0
