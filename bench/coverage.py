@@ -29,7 +29,6 @@ Usage::
     nice python bench/coverage.py choose CACHE_DIR   # fit the dev worlds, print the calibration they call for
     nice python bench/coverage.py errors CACHE_DIR   # fit the dev worlds, write their errors per world
     python bench/coverage.py --smoke                 # synthetic curves, no render, no report
-
 Fits are cached per (code, method, sequence) as
 ``CACHE_DIR/fits/CODE/METHOD/NAME.json``, CODE a hash of the sources the fit
 runs (:func:`fit_code_id`), so a change to the estimator never reuses an old
@@ -65,18 +64,20 @@ WORLDS = {
     # Added after the worlds above (appended, so their cases and seeds are unchanged): a surface
     # tilted by 3° (a long swell over the patch the camera sees).
     "dev_tilted": dict(water="coastal", depth_m=1.5, surface_tilt_deg=3.0, surface_tilt_azimuth_deg=60.0),
+    # Multiple scattering (full path depth): a calibration chosen on single scattering alone is too tight.
+    "dev_ms_clear": dict(water="clear", depth_m=3.0, max_depth=64),
+    "dev_ms_turbid": dict(water="turbid", depth_m=1.0, max_depth=64),
+    "ms_coastal_overcast": dict(water="coastal", depth_m=2.5, max_depth=64, overcast_fraction=0.3),
 }
-#: The development worlds the calibration is chosen on. ``dev_tilted`` is a development diagnostic
-#: only: a whole-day surface tilt shifts the position by ~100 km per degree, a bias no floor and
-#: radii represent (chosen on all three, the 2σ radius becomes 8.4 and the 1σ radius 0.29).
-CALIBRATION_WORLDS = ("dev_clear", "dev_coastal")
+#: The development worlds the calibration is chosen on. ``dev_tilted`` is a diagnostic only: a
+#: whole-day tilt shifts the position ~100 km per degree, a bias no floor and radii represent.
+CALIBRATION_WORLDS = ("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid")
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
-N_DEV = 32          # sequences per development world (2 x 32 = 64: the 39 % radius of 32 days is ±9 points)
-N_TEST = 25         # sequences per reported world (4 x 25 = 100)
-#: Draw ids: world w_i of draw d takes its days from default_rng(1000·d + w_i) (and names them
-#: ``WORLD_dD_K`` for d > 1). Draws 1–3 of the held-out worlds were reported before: spent.
+N_DEV = 32          # sequences per development world (4 x 32 = 128: the 39 % radius of 32 days is ±9 points)
+N_TEST = 25         # sequences per reported world (5 x 25 = 125)
+#: World w_i of draw d: days from default_rng(1000·d + w_i), named ``WORLD_dD_K`` for d > 1. Held-out draws 1–4: spent.
 DEV_DRAW = 1
-HELD_OUT_DRAW = 4
+HELD_OUT_DRAW = 5
 #: Packages whose sources a fit runs (hashed into the fit cache's key); the calibration is applied after.
 FIT_CODE = ("formats", "inversion", "physics", "polargeo")
 FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py",)

@@ -12,7 +12,9 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
 - sequence fit: ms/frame of the default robust fit
   (:func:`inversion.sequence_fit.fit_sequence`) on a 64-frame 64x64
   sequence, and its ratio to the single-scattering frame fit of the same
-  frames (the baseline, same process; goal: ratio ≤ 2);
+  frames (the baseline, same process; goal: ratio ≤ 2), and the CPU time of
+  each of its stages (the starting frame fit, the warm frame passes, the
+  nuisance steps, the last pass) in units of the baseline's;
 - locate: wall time of ``polargeo locate SEQUENCE --json`` as a fresh
   process, cold (an empty JAX compilation cache) and warm (a second call
   with the cache the first one filled; goal ≤ 5 s on 2 cores), with the
@@ -147,7 +149,7 @@ def bench_solver(repeat, n_seq):
 
 #: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP, direct sky).
 SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7,
-                       "direct_sky": 0.6}
+                       "direct_sky": 0.6, "sun_halo": 0.5}
 SYNTHETIC_PLACE = (24.66, -81.45, "2025-12-20")
 
 
@@ -156,7 +158,7 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     import jax.numpy as jnp
 
     from formats import read_sequence, write_sequence
-    from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, sky_table
+    from inversion.sequence_fit import NUISANCES, RobustModel, _sky_values, _unbounded
     from physics import add_shot_noise
     from physics.fisheye import FisheyeCamera
 
@@ -174,7 +176,7 @@ def synthetic_sequence(folder, frames=64, size=64, seed=0) -> Path:
     cam = FisheyeCamera.square(size)
     model = RobustModel()
     margs = (jnp.asarray(_unbounded([SYNTHETIC_NUISANCES[k] for k in NUISANCES])),
-             jnp.asarray(sky_table(model.n_water)))
+             jnp.asarray(_sky_values(model.n_water, jax.config.jax_enable_x64)))
     s = np.stack([np.asarray(model.stokes(float(a), float(b), cam, margs)) for a, b in zip(e, heading)])
     s = np.concatenate([s, np.zeros(s.shape[:-1] + (1,))], axis=-1)
     s = add_shot_noise(s, 2000.0, np.random.default_rng(seed)).astype(np.float32)
@@ -196,6 +198,40 @@ def bench_sequence_fit(repeat, folder):
     print(f"  robust (default): {rob_wall / n * 1e3:7.2f} ms/frame wall ({rob_cpu / n * 1e3:.2f} ms CPU)")
     print(f"  baseline single-scattering frame fit: {base_wall / n * 1e3:7.2f} ms/frame wall "
           f"({base_cpu / n * 1e3:.2f} ms CPU) -> robust = {rob_wall / base_wall:.2f}x the frame fit   goal <= 2")
+    stages = robust_stage_cpu(lambda: fit_sequence(S, seq.camera, M))
+    print("  where the robust fit's CPU time goes (one warm call), in units of the baseline's CPU time: "
+          + ", ".join(f"{k} {v / base_cpu:.2f}x" for k, v in stages.items()))
+
+
+def robust_stage_cpu(call) -> dict[str, float]:
+    """CPU seconds of one ``call()`` of the robust fit per stage, by wrapping its steps for that call."""
+    import inversion.sequence_fit as sf
+
+    spent: dict[str, float] = {}
+    saved = sf.run_kernel, sf._fit_nuisances
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            c = time.process_time()
+            try:
+                return fn(*a, **k)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.process_time() - c
+        return wrapper
+
+    def run_kernel(*a, **k):
+        name = ("start: frame fit" if isinstance(k.get("model"), sf.SunModel)
+                else "last frame pass" if k.get("refine") else "warm frame passes")
+        return timed(name, saved[0])(*a, **k)
+
+    sf.run_kernel, sf._fit_nuisances = run_kernel, timed("nuisance steps", saved[1])
+    try:
+        c = time.process_time()
+        call()
+        total = time.process_time() - c
+    finally:
+        sf.run_kernel, sf._fit_nuisances = saved
+    return spent | {"other": total - sum(spent.values()), "total": total}
 
 
 def _children_cpu() -> float:

@@ -29,3 +29,16 @@ def test_bench_script_smoke_run(script, tmp_path):
                        timeout=300, env=env, cwd=tmp_path)
     assert p.returncode == 0, (p.stdout[-2000:], p.stderr[-3000:])
     assert p.stdout.strip(), "a benchmark prints its report"
+
+
+def test_inversion_bench_synthetic_sequence_sets_every_nuisance():
+    # The bench writes its sequence from the robust model with these nuisances; a nuisance the
+    # model gained and the bench lacks is a KeyError only when a fresh sequence is written.
+    import importlib.util
+
+    from inversion.sequence_fit import NUISANCES
+
+    spec = importlib.util.spec_from_file_location("bench_inversion", BENCH / "inversion.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert set(mod.SYNTHETIC_NUISANCES) == set(NUISANCES)
