@@ -124,13 +124,14 @@ class EllipseCalibration:
 
 
 #: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only
-#: (64 days; robust: fits with the sun's halo, fit code id d74a2c07d09d6471, chosen 2026-12-21;
-#: analytic: fits of commit f9e7016, fit code id a78ae156cb48aaea, unchanged when re-chosen since).
+#: (128 days in four worlds, two of them with multiple scattering; fits of fit code id
+#: f1fefe1de608da19, commit 2433945, chosen 2026-12-21).
+_DEV_WORLDS = ("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid")
 CALIBRATIONS: dict[str, EllipseCalibration] = {
-    "robust": EllipseCalibration("robust", floor_km=0.0, radius_1sigma=0.2479227413841081,
-                                 radius_2sigma=0.611962835462416, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
-    "analytic": EllipseCalibration("analytic", floor_km=3.363585661014858, radius_1sigma=0.22360727994804724,
-                                   radius_2sigma=0.518753459950213, n_dev=64, chosen_on=("dev_clear", "dev_coastal")),
+    "robust": EllipseCalibration("robust", floor_km=0.0, radius_1sigma=0.43177249002934565,
+                                 radius_2sigma=1.9054193774056096, n_dev=128, chosen_on=_DEV_WORLDS),
+    "analytic": EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=0.3959146842068795,
+                                   radius_2sigma=3.233444943191684, n_dev=128, chosen_on=_DEV_WORLDS),
 }
 #: The method whose constants apply when none is named (``polargeo locate``'s default).
 DEFAULT_CALIBRATION_METHOD = "robust"

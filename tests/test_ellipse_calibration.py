@@ -156,7 +156,7 @@ def test_every_analytic_family_method_has_constants_and_others_fall_back_visibly
     assert {"robust", "analytic"} <= set(CALIBRATIONS)
     for m, cal in CALIBRATIONS.items():
         assert cal.method == m and cal.radius_2sigma > cal.radius_1sigma > 0 and cal.floor_km >= 0
-        assert set(cal.chosen_on) == {"dev_clear", "dev_coastal"}
+        assert set(cal.chosen_on) == {"dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid"}
     default = calibrate_geolocation(g)
     assert default.calibration_method == DEFAULT_CALIBRATION_METHOD
     assert np.allclose(default.cov_deg2, calibrate_geolocation(g, method=DEFAULT_CALIBRATION_METHOD).cov_deg2)
