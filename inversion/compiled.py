@@ -18,6 +18,9 @@ as the exact ``.npy`` bytes of the array the computation returned.
 This package does no file I/O: the store is installed by the application
 (:func:`set_store`, an object with ``get(key) -> bytes | None`` and
 ``put(key, bytes)``); without one, kernels run as plain ``jax.jit`` calls.
+A store for the constants alone (:func:`set_array_store`) keeps them without
+serializing kernels: processes that share tables but trace their own programs
+(the test suite's workers).
 
 The key of a kernel is a hash of its name, its static configuration (the
 ``repr`` of hashable dataclasses and options), the argument signature (pytree
@@ -46,7 +49,7 @@ from typing import Any
 
 import jax
 
-_STORE: dict[str, Any] = {"store": None}
+_STORE: dict[str, Any] = {"store": None, "arrays": None}
 _LOADED: dict[str, Callable] = {}
 
 
@@ -59,6 +62,11 @@ def set_store(store) -> None:
 def get_store():
     """The installed store, or None."""
     return _STORE["store"]
+
+
+def set_array_store(store) -> None:
+    """Install (or with None remove) a store that :func:`cached_array` uses before the kernels' store."""
+    _STORE["arrays"] = store
 
 
 def _code_version() -> str:
@@ -189,7 +197,7 @@ def cached_array(name: str, static: Any, compute: Callable[[], Any]):
     """
     import numpy as np
 
-    store = get_store()
+    store = _STORE["arrays"] if _STORE["arrays"] is not None else get_store()
     if store is None:
         return np.asarray(compute())
     key = kernel_key(f"array-{name}", static, ())
@@ -244,4 +252,4 @@ def _export(jitted, args):
     return None
 
 
-__all__ = ["cached_array", "cached_call", "get_store", "kernel_key", "set_store"]
+__all__ = ["cached_array", "cached_call", "get_store", "kernel_key", "set_array_store", "set_store"]

@@ -79,3 +79,55 @@ def pytest_report_header(config):
 
 def pytest_collection_modifyitems(session, config, items):
     items[:] = ordered(items, *config.stash[_ORDER])
+
+
+class _SharedArrays:
+    """The model's tabulated constants shared by the suite's processes (:func:`inversion.compiled.set_array_store`).
+
+    The sky-and-halo table takes a minute of quadrature; without this every
+    worker computes it for itself. The first process to miss a key holds a
+    lock on it until it has stored the value; the others wait and read it.
+    """
+
+    def __init__(self, folder):
+        from polargeo.kernel_store import KernelStore
+
+        self.files = KernelStore(folder)
+        self.held = {}
+
+    def get(self, key):
+        import fcntl
+
+        data = self.files.get(key)
+        if data is not None:
+            return data
+        self.files.folder.mkdir(parents=True, exist_ok=True)
+        lock = open(self.files.folder / f"{key}.lock", "w")
+        fcntl.flock(lock, fcntl.LOCK_EX)        # another process computing it: wait for it
+        data = self.files.get(key)
+        if data is None:
+            self.held[key] = lock               # this process computes it: released by put
+        else:
+            lock.close()
+        return data
+
+    def put(self, key, data):
+        self.files.put(key, data)
+        lock = self.held.pop(key, None)
+        if lock is not None:
+            lock.close()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def shared_model_tables(tmp_path_factory):
+    """One folder per test session for the tables, shared by its xdist workers (fresh each session)."""
+    from inversion import compiled
+
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    store = _SharedArrays(root / "model-tables")
+    compiled.set_array_store(store)
+    yield store
+    compiled.set_array_store(None)
+    for lock in store.held.values():
+        lock.close()

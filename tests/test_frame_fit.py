@@ -226,10 +226,43 @@ def test_a_stored_kernel_gives_the_plain_jit_result_and_keys_follow_the_configur
     assert k != compiled.kernel_key("test_lm", ("a",), (jnp.ones(3), jnp.float32(2.0)))
 
 
-def test_a_stored_constant_is_read_back_bit_for_bit_and_a_broken_copy_is_recomputed():
+def test_an_array_store_keeps_constants_and_no_kernels(monkeypatch):
+    """inversion/compiled.py set_array_store: cached_array reads it before the kernels' store, and
+    cached_call never writes to it (the suite's workers share tables but trace their own programs)."""
+    import jax.numpy as jnp
+
+    from inversion import compiled
+    from inversion.frame_kernel import jitted_least_squares
+
+    class Store(dict):
+        def get(self, key):
+            return dict.get(self, key)
+
+        def put(self, key, data):
+            self[key] = data
+
+    arrays, kernels = Store(), Store()
+    monkeypatch.setitem(compiled._STORE, "arrays", None)
+    try:
+        compiled.set_array_store(arrays)
+        compiled.set_store(kernels)
+        value = compiled.cached_array("test_table", (2.0,), lambda: np.arange(6.0))
+        solve = jitted_least_squares(lambda x, a: jnp.stack([x[0] ** 2 - a, x[1] - 1.0]), 20)
+        compiled.cached_call("test_lm", ("c",), solve, jnp.array([1.0, 1.0]), jnp.float32(3.0))
+    finally:
+        compiled.set_store(None)
+        compiled.set_array_store(None)
+    np.testing.assert_array_equal(value, np.arange(6.0))
+    assert [k.split("-")[0] for k in arrays] == ["array"] and len(kernels) == 1
+    assert not any(k.startswith("array") for k in kernels)
+
+
+def test_a_stored_constant_is_read_back_bit_for_bit_and_a_broken_copy_is_recomputed(monkeypatch):
     """inversion/compiled.py cached_array (the robust fit's skylight table between processes): the stored
     copy is exactly what was computed, it is computed once per key, and an unreadable copy is replaced."""
     from inversion import compiled
+
+    monkeypatch.setitem(compiled._STORE, "arrays", None)      # the suite's shared tables (conftest) aside
 
     class Store(dict):
         def get(self, key):
