@@ -5,7 +5,7 @@ sigmas (inflated by the Birge ratio when the scatter is larger). Under model
 mismatch that is too optimistic in two ways that no residual fully shows,
 and the errors are heavier-tailed than a Gaussian: most days land within the
 solver's ellipse scaled by a modest factor, a few land far outside it. The
-calibrated uncertainty is built in three steps, all in local (north, east)
+calibrated uncertainty is built in four steps, all in local (north, east)
 kilometres at the estimate:
 
 1. **Serial correlation.** With residuals that behave like an AR(1) series
@@ -32,19 +32,23 @@ kilometres at the estimate:
    factor can do. For exchangeable sequences split conformal radii cover at
    least p (and less than p + 1/(n + 1)); across worlds that differ from the
    development ones it is an approximation, measured by ``bench/coverage.py``.
+4. **Per group of the mismatch flag (Mondrian).** Flagged estimates
+   (below) err differently, so each group gets its own floor and radii,
+   chosen on its own development sequences and applied by the estimate's
+   flag (no truth needed): a Mondrian conformal predictor ([2]_ ch. 4),
+   covering each group rather than only a mix of worlds on average. Under
+   :data:`MIN_GROUP` flagged development sequences, both share one set.
 
 The floor is chosen with the radii, on the development worlds only, as the
 one (on a fixed grid) whose conformal 2σ ellipses have the smallest mean
-log area: the efficiency criterion of conformal prediction ([3]_ §1: among
-valid sets prefer the smallest), with the geometric mean so that a few huge
-ellipses do not dominate. A scale on the axes would be redundant (the radii
-carry it). For a well-calibrated Gaussian estimator the floor stays near 0
-and the radii near 1 and 2 (tested).
+log area: the efficiency criterion of conformal prediction ([3]_ §1), the
+geometric mean so that a few huge ellipses do not dominate. For a
+well-calibrated Gaussian estimator the floor stays near 0 and the radii
+near 1 and 2 (tested).
 
-The constants are stored per method (:data:`CALIBRATIONS`) because the
-robust and the single-scattering fits err differently; a method without
-constants of its own uses the default method's and says so
-(:attr:`CalibratedEllipse.calibration_method`).
+The constants are stored per method (:data:`CALIBRATIONS`): the robust and
+the single-scattering fits err differently; a method without constants of
+its own uses the default's and says so (``calibration_method``).
 
 An estimate is flagged ``model_mismatch`` when its residuals say the model
 does not describe the data: a robust reduced χ² far above 1 or strongly
@@ -58,8 +62,7 @@ References
 .. [1] Bartlett, M. S., "Some aspects of the time-correlation problem in
    regard to tests of significance", J. R. Stat. Soc. 98, 536-543 (1935).
 .. [2] Vovk, V., Gammerman, A. & Shafer, G., *Algorithmic Learning in a
-   Random World*, Springer (2005), ch. 2 and 4 (inductive conformal
-   prediction).
+   Random World*, Springer (2005), ch. 2 and 4 (inductive and Mondrian conformal prediction).
 .. [3] Angelopoulos, A. N. & Bates, S., "A Gentle Introduction to Conformal
    Prediction and Distribution-Free Uncertainty Quantification",
    arXiv:2107.07511 (2021), §1-2.
@@ -77,9 +80,10 @@ import numpy as np
 
 from inversion.geolocation_result import Ellipse, Geolocation, _ellipses
 
-__all__ = ["CALIBRATIONS", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MISMATCH_CHI2",
+__all__ = ["CALIBRATIONS", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MIN_GROUP", "MISMATCH_CHI2",
            "MISMATCH_LAG1", "CalibratedEllipse", "EllipseCalibration", "calibrate_geolocation", "choose_calibration",
-           "conformal_quantile", "coverage_radii", "ground_covariance_km2", "local_north_east_km", "residual_lag1"]
+           "choose_pooled", "conformal_quantile", "coverage_radii", "ground_covariance_km2", "local_north_east_km",
+           "residual_lag1"]
 
 #: Probability content of a 2-D Gaussian's 1σ and 2σ ellipses: 1 − e^(−r²/2) for r = 1, 2.
 COVERAGE_LEVELS = (1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0))
@@ -89,6 +93,8 @@ MISMATCH_CHI2 = 9.0
 MISMATCH_LAG1 = 0.6
 #: The serial-correlation inflation keeps at least this many effective samples.
 MIN_EFFECTIVE_SAMPLES = 3.0
+#: Fewest flagged development sequences that get constants of their own (step 4).
+MIN_GROUP = 20
 #: Candidate model-mismatch floors s [km] searched by :func:`choose_calibration`.
 FLOOR_GRID_KM = tuple(float(v) for v in np.r_[0.0, 2.0 ** np.arange(0, 13.01, 0.125)])
 
@@ -109,9 +115,11 @@ class EllipseCalibration:
     scale : float
         Factor k on the solver's (serial-inflated) ellipse axes [-].
     n_dev : int
-        Development sequences they were chosen on.
+        Development sequences they were chosen on (of their group).
     chosen_on : tuple of str
         The development worlds.
+    flagged : EllipseCalibration or None
+        The constants of estimates flagged ``model_mismatch`` (None: these serve both).
     """
 
     method: str
@@ -121,17 +129,24 @@ class EllipseCalibration:
     scale: float = 1.0
     n_dev: int = 0
     chosen_on: tuple[str, ...] = ()
+    flagged: EllipseCalibration | None = None
+
+    def for_flag(self, model_mismatch: bool) -> EllipseCalibration:
+        return self.flagged if model_mismatch and self.flagged is not None else self   # step 4
 
 
-#: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only
-#: (128 days in four worlds, two of them with multiple scattering; fits of fit code id
-#: f1fefe1de608da19, commit 2433945, chosen 2026-12-21).
-_DEV_WORLDS = ("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid")
+#: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only (128 days,
+#: two of four worlds with multiple scattering; fit code f1fefe1de608da19, commit 2433945; 2026-12-21).
+_DEV = dict(scale=1.0, chosen_on=("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid"))
 CALIBRATIONS: dict[str, EllipseCalibration] = {
-    "robust": EllipseCalibration("robust", floor_km=0.0, radius_1sigma=0.43177249002934565,
-                                 radius_2sigma=1.9054193774056096, n_dev=128, chosen_on=_DEV_WORLDS),
-    "analytic": EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=0.3959146842068795,
-                                   radius_2sigma=3.233444943191684, n_dev=128, chosen_on=_DEV_WORLDS),
+    "robust": EllipseCalibration(
+        "robust", floor_km=0.0, radius_1sigma=0.35459126830923005, radius_2sigma=1.7128495058667683, n_dev=102,
+        flagged=EllipseCalibration("robust", floor_km=215.2694823049509, radius_1sigma=0.7287230648474964,
+                                   radius_2sigma=1.3908973582717035, n_dev=26, **_DEV), **_DEV),
+    "analytic": EllipseCalibration(
+        "analytic", floor_km=0.0, radius_1sigma=0.26793695102375936, radius_2sigma=2.118278149448479, n_dev=68,
+        flagged=EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=1.2472910519202647,
+                                   radius_2sigma=3.5964952863612023, n_dev=60, **_DEV), **_DEV),
 }
 #: The method whose constants apply when none is named (``polargeo locate``'s default).
 DEFAULT_CALIBRATION_METHOD = "robust"
@@ -264,8 +279,21 @@ def conformal_quantile(scores, level: float) -> float:
 
 
 def choose_calibration(geos: Sequence[Geolocation], errs_ne_km, *, method: str, chosen_on=(),
-                       floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS) -> EllipseCalibration:
-    """The floor and per-level radii that development sequences call for.
+                       floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS, by_flag: bool = True) -> EllipseCalibration:
+    """The floor and per-level radii per group of the mismatch flag (``by_flag=False``: pooled), as :func:`choose_pooled`."""
+    errs = np.asarray(errs_ne_km, float).reshape(len(geos), 2)
+    flags = np.array([bool(_mismatch(g, residual_lag1(g.residuals_deg))) for g in geos], bool)
+    if not by_flag or flags.sum() < MIN_GROUP:
+        return choose_pooled(geos, errs, method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
+    kw = dict(method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
+    plain, flagged = (choose_pooled([g for g, f in zip(geos, flags) if f == want], errs[flags == want], **kw)
+                      for want in (False, True))
+    return dataclasses.replace(plain, flagged=flagged)
+
+
+def choose_pooled(geos: Sequence[Geolocation], errs_ne_km, *, method: str, chosen_on=(),
+                  floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS) -> EllipseCalibration:
+    """The floor and per-level radii that development sequences call for, all in one group.
 
     Parameters
     ----------
@@ -317,6 +345,7 @@ def coverage_radii(geo: Geolocation, err_ne_km, *, method: str | None = None, ra
         d = float(_radii_and_logdet(_solver_km2([geo], serial=False), errs, 1.0, 0.0)[0][0])
         return d, d, d / 2.0
     cal = calibration if calibration is not None else _calibration(method)[1]
+    cal = cal.for_flag(bool(_mismatch(geo, residual_lag1(geo.residuals_deg))))
     d = float(_radii_and_logdet(_solver_km2([geo]), errs, cal.scale, cal.floor_km)[0][0])
     return d, d / cal.radius_1sigma, d / cal.radius_2sigma
 
@@ -359,6 +388,7 @@ def calibrate_geolocation(geo: Geolocation, factor: float | None = _UNSET, *, me
         return CalibratedEllipse(cov_deg2=cov, ellipse=ellipse, inflation=float(inflation), residual_lag1=rho,
                                  model_mismatch=bool(reasons), reasons=reasons)
     name, cal = (calibration.method, calibration) if calibration is not None else _calibration(method)
+    cal = cal.for_flag(bool(reasons))
     jinv = np.linalg.inv(_jacobian(geo.lat_deg))
     c_km = ground_covariance_km2(geo, cal.floor_km, scale=cal.scale)
     cov1, cov2 = (r**2 * (jinv @ c_km @ jinv.T) for r in (cal.radius_1sigma, cal.radius_2sigma))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from inversion.ellipse_calibration import (CALIBRATIONS, COVERAGE_LEVELS, DEFAULT_CALIBRATION_METHOD, FLOOR_GRID_KM,
-                                           MIN_EFFECTIVE_SAMPLES, MISMATCH_LAG1, EllipseCalibration, _jacobian,
+                                           MIN_EFFECTIVE_SAMPLES, MIN_GROUP, MISMATCH_LAG1, EllipseCalibration, _jacobian,
                                            calibrate_geolocation, choose_calibration, conformal_quantile,
                                            coverage_radii, residual_lag1)
 from inversion.geolocation_result import Ellipse, Geolocation
@@ -163,3 +163,38 @@ def test_every_analytic_family_method_has_constants_and_others_fall_back_visibly
     other = calibrate_geolocation(g, method="fused")
     assert other.calibration_method == DEFAULT_CALIBRATION_METHOD
     assert calibrate_geolocation(g, method="analytic").calibration_method == "analytic"
+
+
+def _flagged_mix(rng, n_plain, n_flagged, widen=5.0):
+    """Unflagged estimates with Gaussian errors and flagged ones (χ² 25) whose errors are ``widen`` x wider."""
+    plain, plain_e = _population(n_plain, rng)
+    bad, bad_e = _population(n_flagged, rng)
+    bad = [dataclasses.replace(g, chi2_reduced=25.0) for g in bad]
+    return plain + bad, np.concatenate([plain_e, widen * bad_e]), np.r_[np.zeros(n_plain), np.ones(n_flagged)] > 0
+
+
+def test_flagged_estimates_get_their_own_radii_and_each_group_is_covered():
+    # Mondrian split conformal: coverage holds within each group; pooled radii cover only the mix.
+    rng = np.random.default_rng(5)
+    dev, dev_e, _ = _flagged_mix(rng, 600, 300)
+    test, test_e, flag = _flagged_mix(rng, 600, 300)
+    split = choose_calibration(dev, dev_e, method="split")
+    pooled = choose_calibration(dev, dev_e, method="pooled", by_flag=False)
+    assert pooled.flagged is None and split.flagged is not None and split.flagged.n_dev == 300
+    assert split.flagged.radius_2sigma > 3.0 * split.radius_2sigma
+    for group in (~flag, flag):
+        c1, c2 = _covered([g for g, f in zip(test, group) if f], test_e[group], split)
+        assert abs(c1 - COVERAGE_LEVELS[0]) < 0.07 and abs(c2 - COVERAGE_LEVELS[1]) < 0.05
+    _, c2_flagged = _covered([g for g, f in zip(test, flag) if f], test_e[flag], pooled)
+    assert c2_flagged < COVERAGE_LEVELS[1] - 0.15
+    # The reported ellipse follows the estimate's own flag.
+    out = calibrate_geolocation(test[-1], calibration=split)
+    assert out.model_mismatch and out.floor_km == split.flagged.floor_km
+    assert out.ellipse_2sigma.semi_major_km == pytest.approx(calibrate_geolocation(
+        test[-1], calibration=split.flagged).ellipse_2sigma.semi_major_km)
+
+
+def test_too_few_flagged_development_sequences_share_one_set_of_constants():
+    dev, dev_e, _ = _flagged_mix(np.random.default_rng(6), 200, MIN_GROUP - 1)
+    cal = choose_calibration(dev, dev_e, method="few")
+    assert cal.flagged is None and cal.n_dev == 200 + MIN_GROUP - 1
