@@ -1,0 +1,79 @@
+"""The held-out coverage of ``bench/coverage.py``'s cached fits under another ellipse calibration.
+
+A diagnostic beside ``results/coverage/report.json``: the same held-out days
+and fits (the current draw, no new fit), scored with the pooled constants
+that commit c2b040e shipped (one set per method, chosen on the same four
+development worlds) instead of the per-flag constants of
+:mod:`inversion.ellipse_calibration`. It chooses nothing.
+
+Usage: ``python scripts/coverage_compare.py [CACHE_DIR]`` (default
+``out/coverage``; the fits must be there: run ``bench/coverage.py run`` first)
+→ ``results/coverage/pooled_comparison.json``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+#: The pooled constants of commit c2b040e (floor 0 km; radii labelled 1σ and 2σ).
+POOLED = {"robust": (0.0, 0.43177249002934565, 1.9054193774056096),
+          "analytic": (0.0, 0.3959146842068795, 3.233444943191684)}
+
+
+def _coverage_module():
+    spec = importlib.util.spec_from_file_location("bench_coverage", ROOT / "bench" / "coverage.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def compare(cache: Path) -> dict:
+    """Per method and world (and all): 1σ / 2σ coverage, and 2σ among flagged / unflagged, pooled constants."""
+    from inversion.ellipse_calibration import EllipseCalibration, calibrate_geolocation, coverage_radii
+
+    cov = _coverage_module()
+    cases = [c for c in cov._cases() if not cov._is_dev(c[1])]
+    scored = cov.score(cases, cov.fit_all(cache, cases, progress=False))
+    out = {}
+    for m, rows in scored.items():
+        cal = EllipseCalibration(m, *POOLED[m])
+        per = {}
+        for w in sorted({r["world"] for r in rows}) + ["all"]:
+            sel = [r for r in rows if r["solved"] and w in ("all", r["world"])]
+            inside = np.array([[v <= 1.0 for v in coverage_radii(r["geolocation"], r["err_ne_km"], calibration=cal)[1:]]
+                               for r in sel]).reshape(-1, 2)
+            flag = np.array([calibrate_geolocation(r["geolocation"], calibration=cal).model_mismatch for r in sel], bool)
+            per[w] = {"n": len(sel), "cover_1sigma": round(float(inside[:, 0].mean()), 3),
+                      "cover_2sigma": round(float(inside[:, 1].mean()), 3),
+                      "cover_2sigma_flagged": round(float(inside[flag, 1].mean()), 3) if flag.any() else None,
+                      "cover_2sigma_unflagged": round(float(inside[~flag, 1].mean()), 3) if (~flag).any() else None}
+        out[m] = per
+    return out
+
+
+def main(argv: list[str]) -> int:
+    from formats import write_json
+    from polargeo.results import git_commit, shown_path
+
+    cache = Path(argv[0]) if argv else ROOT / "out" / "coverage"
+    cov = _coverage_module()
+    rep = {"command": "python scripts/coverage_compare.py" + (f" {shown_path(cache)}" if argv else ""),
+           "git_commit": git_commit(ROOT)["commit"], "fit_code": cov.fit_code_id(), "held_out_draw": cov.HELD_OUT_DRAW,
+           "pooled_constants": {m: dict(zip(("floor_km", "radius_1sigma", "radius_2sigma"), v)) for m, v in POOLED.items()},
+           "methods": compare(cache)}
+    out = ROOT / "results" / "coverage" / "pooled_comparison.json"
+    write_json(out, rep)
+    print({m: v["all"] for m, v in rep["methods"].items()})
+    print(f"wrote {shown_path(out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
