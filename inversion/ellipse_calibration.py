@@ -36,8 +36,8 @@ kilometres at the estimate:
    (below) err differently, so each group gets its own floor and radii,
    chosen on its own development sequences and applied by the estimate's
    flag (no truth needed): a Mondrian conformal predictor ([2]_ ch. 4),
-   covering each group rather than only a mix of worlds on average. Under
-   :data:`MIN_GROUP` flagged development sequences, both share one set.
+   covering each group rather than only a mix of worlds on average. With
+   under :data:`MIN_GROUP` development sequences in a group, one set serves both.
 
 The floor is chosen with the radii, on the development worlds only, as the
 one (on a fixed grid) whose conformal 2σ ellipses have the smallest mean
@@ -93,7 +93,7 @@ MISMATCH_CHI2 = 9.0
 MISMATCH_LAG1 = 0.6
 #: The serial-correlation inflation keeps at least this many effective samples.
 MIN_EFFECTIVE_SAMPLES = 3.0
-#: Fewest flagged development sequences that get constants of their own (step 4).
+#: Fewest development sequences per group of the flag for constants of their own (step 4).
 MIN_GROUP = 20
 #: Candidate model-mismatch floors s [km] searched by :func:`choose_calibration`.
 FLOOR_GRID_KM = tuple(float(v) for v in np.r_[0.0, 2.0 ** np.arange(0, 13.01, 0.125)])
@@ -283,7 +283,7 @@ def choose_calibration(geos: Sequence[Geolocation], errs_ne_km, *, method: str, 
     """The floor and per-level radii per group of the mismatch flag (``by_flag=False``: pooled), as :func:`choose_pooled`."""
     errs = np.asarray(errs_ne_km, float).reshape(len(geos), 2)
     flags = np.array([bool(_mismatch(g, residual_lag1(g.residuals_deg))) for g in geos], bool)
-    if not by_flag or flags.sum() < MIN_GROUP:
+    if not by_flag or min(flags.sum(), (~flags).sum()) < MIN_GROUP:
         return choose_pooled(geos, errs, method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
     kw = dict(method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
     plain, flagged = (choose_pooled([g for g, f in zip(geos, flags) if f == want], errs[flags == want], **kw)

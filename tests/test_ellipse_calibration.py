@@ -194,7 +194,8 @@ def test_flagged_estimates_get_their_own_radii_and_each_group_is_covered():
         test[-1], calibration=split.flagged).ellipse_2sigma.semi_major_km)
 
 
-def test_too_few_flagged_development_sequences_share_one_set_of_constants():
-    dev, dev_e, _ = _flagged_mix(np.random.default_rng(6), 200, MIN_GROUP - 1)
-    cal = choose_calibration(dev, dev_e, method="few")
-    assert cal.flagged is None and cal.n_dev == 200 + MIN_GROUP - 1
+def test_too_few_development_sequences_in_a_group_share_one_set_of_constants():
+    for n_plain, n_flagged in ((200, MIN_GROUP - 1), (MIN_GROUP - 1, 200)):
+        dev, dev_e, _ = _flagged_mix(np.random.default_rng(6), n_plain, n_flagged)
+        cal = choose_calibration(dev, dev_e, method="few")
+        assert cal.flagged is None and cal.n_dev == n_plain + n_flagged
