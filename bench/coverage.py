@@ -29,6 +29,7 @@ Usage::
     nice python bench/coverage.py choose CACHE_DIR   # fit the dev worlds, print the calibration they call for
     nice python bench/coverage.py errors CACHE_DIR   # fit the dev worlds, write their errors per world
     python bench/coverage.py --smoke                 # synthetic curves, no render, no report
+
 Fits are cached per (code, method, sequence) as
 ``CACHE_DIR/fits/CODE/METHOD/NAME.json``, CODE a hash of the sources the fit
 runs (:func:`fit_code_id`), so a change to the estimator never reuses an old
@@ -61,8 +62,7 @@ WORLDS = {
     "overcast": dict(water="clear", depth_m=1.0, overcast_fraction=0.4),
     "dim_turbid": dict(water="turbid", depth_m=2.0, sun_dimming=0.5),
     "deep_coastal": dict(water="coastal", depth_m=4.0, max_depth=3),
-    # Added after the worlds above (appended, so their cases and seeds are unchanged): a surface
-    # tilted by 3° (a long swell over the patch the camera sees).
+    # Appended after the worlds above (their cases and seeds unchanged): a surface tilted by 3° (a long swell).
     "dev_tilted": dict(water="coastal", depth_m=1.5, surface_tilt_deg=3.0, surface_tilt_azimuth_deg=60.0),
     # Multiple scattering (full path depth): a calibration chosen on single scattering alone is too tight.
     "dev_ms_clear": dict(water="clear", depth_m=3.0, max_depth=64),
@@ -251,15 +251,15 @@ def choose(scored: dict[str, list[dict]]) -> dict:
     return out
 
 
-def _agg(rows, m, which: str):
+def _agg(rows, m, which: str, cal=None):
     from inversion.ellipse_calibration import COVERAGE_LEVELS, calibrate_geolocation, coverage_radii
 
     solved = [r for r in rows if r["solved"]]
     if not rows:
         return None
-    cov = [coverage_radii(r["geolocation"], r["err_ne_km"], method=m, raw=which == "uncalibrated") for r in solved]
+    cov = [coverage_radii(r["geolocation"], r["err_ne_km"], method=m, raw=which == "uncalibrated", calibration=cal) for r in solved]
     inside = np.array([[c[1] <= 1.0, c[2] <= 1.0] for c in cov], float).reshape(-1, 2)
-    flagged = np.array([calibrate_geolocation(r["geolocation"], method=m).model_mismatch for r in solved], bool)
+    flagged = np.array([calibrate_geolocation(r["geolocation"], method=m, calibration=cal).model_mismatch for r in solved], bool)
     # An unsolved sequence reports no ellipse: it counts as not covered.
     n = len(rows)
     return {"n": n, "n_solved": len(solved),
@@ -267,7 +267,7 @@ def _agg(rows, m, which: str):
             "nominal": {"cover_1sigma": round(COVERAGE_LEVELS[0], 3), "cover_2sigma": round(COVERAGE_LEVELS[1], 3)},
             "median_error_km": round(float(np.median([r["error_km"] for r in solved])), 1) if solved else None,
             "median_semi_major_1sigma_km": round(float(np.median(
-                [calibrate_geolocation(r["geolocation"], method=m).ellipse.semi_major_km for r in solved])), 1)
+                [calibrate_geolocation(r["geolocation"], method=m, calibration=cal).ellipse.semi_major_km for r in solved])), 1)
             if solved and which == "calibrated" else None,
             "flagged_mismatch": int(flagged.sum()),
             # Is the flag informative? Coverage among the flagged and the unflagged estimates.

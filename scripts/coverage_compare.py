@@ -17,8 +17,6 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -34,9 +32,13 @@ def _coverage_module():
     return mod
 
 
+#: What the comparison keeps of each ``bench/coverage.py`` aggregate.
+KEYS = ("n", "cover_1sigma", "cover_2sigma", "cover_2sigma_flagged", "cover_2sigma_unflagged")
+
+
 def compare(cache: Path) -> dict:
     """Per method and world (and all): 1σ / 2σ coverage, and 2σ among flagged / unflagged, pooled constants."""
-    from inversion.ellipse_calibration import EllipseCalibration, calibrate_geolocation, coverage_radii
+    from inversion.ellipse_calibration import EllipseCalibration
 
     cov = _coverage_module()
     cases = [c for c in cov._cases() if not cov._is_dev(c[1])]
@@ -44,17 +46,9 @@ def compare(cache: Path) -> dict:
     out = {}
     for m, rows in scored.items():
         cal = EllipseCalibration(m, *POOLED[m])
-        per = {}
-        for w in sorted({r["world"] for r in rows}) + ["all"]:
-            sel = [r for r in rows if r["solved"] and w in ("all", r["world"])]
-            inside = np.array([[v <= 1.0 for v in coverage_radii(r["geolocation"], r["err_ne_km"], calibration=cal)[1:]]
-                               for r in sel]).reshape(-1, 2)
-            flag = np.array([calibrate_geolocation(r["geolocation"], calibration=cal).model_mismatch for r in sel], bool)
-            per[w] = {"n": len(sel), "cover_1sigma": round(float(inside[:, 0].mean()), 3),
-                      "cover_2sigma": round(float(inside[:, 1].mean()), 3),
-                      "cover_2sigma_flagged": round(float(inside[flag, 1].mean()), 3) if flag.any() else None,
-                      "cover_2sigma_unflagged": round(float(inside[~flag, 1].mean()), 3) if (~flag).any() else None}
-        out[m] = per
+        worlds = sorted({r["world"] for r in rows}) + ["all"]
+        aggs = {w: cov._agg([r for r in rows if w in ("all", r["world"])], m, "calibrated", cal) for w in worlds}
+        out[m] = {w: {k: a[k] for k in KEYS} for w, a in aggs.items()}
     return out
 
 

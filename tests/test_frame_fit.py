@@ -250,8 +250,7 @@ def test_an_array_store_keeps_constants_and_no_kernels(monkeypatch):
         solve = jitted_least_squares(lambda x, a: jnp.stack([x[0] ** 2 - a, x[1] - 1.0]), 20)
         compiled.cached_call("test_lm", ("c",), solve, jnp.array([1.0, 1.0]), jnp.float32(3.0))
     finally:
-        compiled.set_store(None)
-        compiled.set_array_store(None)
+        compiled.set_store(None)                  # monkeypatch puts the suite's array store back
     np.testing.assert_array_equal(value, np.arange(6.0))
     assert [k.split("-")[0] for k in arrays] == ["array"] and len(kernels) == 1
     assert not any(k.startswith("array") for k in kernels)
