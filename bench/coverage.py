@@ -75,12 +75,12 @@ CALIBRATION_WORLDS = ("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 32          # sequences per development world (4 x 32 = 128: the 39 % radius of 32 days is ±9 points)
 N_TEST = 25         # sequences per reported world (5 x 25 = 125)
-#: World w_i of draw d: days from default_rng(1000·d + w_i), named ``WORLD_dD_K`` for d > 1. Held-out draws 1–5: spent.
+#: World w_i of draw d: days from default_rng(1000·d + w_i), named ``WORLD_dD_K`` for d > 1. Held-out draws 1–6: spent.
 DEV_DRAW = 1
-HELD_OUT_DRAW = 6
+HELD_OUT_DRAW = 7
 #: Packages whose sources a fit runs (hashed into the fit cache's key); the calibration is applied after.
 FIT_CODE = ("formats", "inversion", "physics", "polargeo")
-FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py",)
+FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py", "inversion/ellipse_choice.py")
 #: The analytic-family methods a user can pick (each goes through the shared solver).
 METHODS = ("robust", "analytic")
 
@@ -241,7 +241,7 @@ def _dev(rows):
 
 def choose(scored: dict[str, list[dict]]) -> dict:
     """Per method, the calibration the DEVELOPMENT worlds call for (:func:`choose_calibration`)."""
-    from inversion.ellipse_calibration import choose_calibration
+    from inversion.ellipse_choice import choose_calibration
 
     out = {}
     for m, rows in scored.items():

@@ -38,13 +38,20 @@ kilometres at the estimate:
    flag (no truth needed): a Mondrian conformal predictor ([2]_ ch. 4),
    covering each group rather than only a mix of worlds on average. With
    under :data:`MIN_GROUP` development sequences in a group, one set serves both.
+5. **A blend across the flag's thresholds.** The thresholds are round
+   numbers, not boundaries the data draw: an estimate just below them errs
+   like one just above. The mismatch score u = max(log χ²ᵣ / log χ²₀,
+   ρ / ρ₀) (thresholds χ²₀, ρ₀; u > 1 is the flag) sets a weight
+   w = clip((u − 1) / h + 1/2, 0, 1) over a band of width
+   h = :data:`MISMATCH_BAND`, and each reported ellipse is
+   (1 − w)·r²·C of the unflagged group + w·r²·C of the flagged group
+   (a positive-definite mix, the same at both levels). Outside the band it
+   is exactly the group's ellipse; across it the ellipse grows
+   continuously with u instead of jumping.
 
-The floor is chosen with the radii, on the development worlds only, as the
-one (on a fixed grid) whose conformal 2σ ellipses have the smallest mean
-log area: the efficiency criterion of conformal prediction ([3]_ §1), the
-geometric mean so that a few huge ellipses do not dominate. For a
-well-calibrated Gaussian estimator the floor stays near 0 and the radii
-near 1 and 2 (tested).
+The constants are chosen on the development worlds only, by
+:func:`inversion.ellipse_choice.choose_calibration` (the floor whose
+conformal 2σ ellipses have the smallest mean log area).
 
 The constants are stored per method (:data:`CALIBRATIONS`): the robust and
 the single-scattering fits err differently; a method without constants of
@@ -80,9 +87,9 @@ import numpy as np
 
 from inversion.geolocation_result import Ellipse, Geolocation, _ellipses
 
-__all__ = ["CALIBRATIONS", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MIN_GROUP", "MISMATCH_CHI2",
-           "MISMATCH_LAG1", "CalibratedEllipse", "EllipseCalibration", "calibrate_geolocation", "choose_calibration",
-           "choose_pooled", "conformal_quantile", "coverage_radii", "ground_covariance_km2", "local_north_east_km",
+__all__ = ["CALIBRATIONS", "COVERAGE_LEVELS", "DEFAULT_CALIBRATION_METHOD", "MIN_GROUP", "MISMATCH_BAND",
+           "MISMATCH_CHI2", "MISMATCH_LAG1", "CalibratedEllipse", "EllipseCalibration", "calibrate_geolocation",
+           "coverage_radii", "ground_covariance_km2", "local_north_east_km", "mismatch_score", "mismatch_weight",
            "residual_lag1"]
 
 #: Probability content of a 2-D Gaussian's 1σ and 2σ ellipses: 1 − e^(−r²/2) for r = 1, 2.
@@ -91,12 +98,12 @@ COVERAGE_LEVELS = (1.0 - math.exp(-0.5), 1.0 - math.exp(-2.0))
 MISMATCH_CHI2 = 9.0
 #: Lag-1 residual correlation above which the residuals are systematic rather than noise.
 MISMATCH_LAG1 = 0.6
+#: Width h of the blend of the groups' ellipses (step 5): u in [5/6, 7/6], lag-1 0.5-0.7 or reduced χ² 6.2-13.
+MISMATCH_BAND = 1.0 / 3.0
 #: The serial-correlation inflation keeps at least this many effective samples.
 MIN_EFFECTIVE_SAMPLES = 3.0
 #: Fewest development sequences per group of the flag for constants of their own (step 4).
 MIN_GROUP = 20
-#: Candidate model-mismatch floors s [km] searched by :func:`choose_calibration`.
-FLOOR_GRID_KM = tuple(float(v) for v in np.r_[0.0, 2.0 ** np.arange(0, 13.01, 0.125)])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +127,8 @@ class EllipseCalibration:
         The development worlds.
     flagged : EllipseCalibration or None
         The constants of estimates flagged ``model_mismatch`` (None: these serve both).
+    band : float
+        Width h of the blend of the two groups across the flag's thresholds (step 5; 0: the hard flag) [-].
     """
 
     method: str
@@ -130,6 +139,7 @@ class EllipseCalibration:
     n_dev: int = 0
     chosen_on: tuple[str, ...] = ()
     flagged: EllipseCalibration | None = None
+    band: float = MISMATCH_BAND
 
     def for_flag(self, model_mismatch: bool) -> EllipseCalibration:
         return self.flagged if model_mismatch and self.flagged is not None else self   # step 4
@@ -178,9 +188,15 @@ class CalibratedEllipse:
     coverage : tuple of float
         The probability each of (ellipse, ellipse_2sigma) is meant to contain.
     floor_km : float
-        Model-mismatch floor included [km].
+        Model-mismatch floor included [km] (in the blend band, the weighted
+        root-mean-square of the two groups' floors).
     calibration_method : str or None
         Whose constants were applied (None: an explicit factor or none).
+    mismatch_score : float
+        u of :func:`mismatch_score` (u > 1: ``model_mismatch``) [-].
+    mismatch_weight : float
+        Weight w of the flagged group's constants in the ellipses [-]
+        (0 well below the flag's thresholds, 1 well above; step 5).
     """
 
     cov_deg2: np.ndarray
@@ -193,6 +209,8 @@ class CalibratedEllipse:
     coverage: tuple[float, float] = COVERAGE_LEVELS
     floor_km: float = 0.0
     calibration_method: str | None = None
+    mismatch_score: float = float("nan")
+    mismatch_weight: float = float("nan")
 
 
 def residual_lag1(residuals_deg) -> float:
@@ -209,9 +227,7 @@ def residual_lag1(residuals_deg) -> float:
         return float("nan")
     r = r - r.mean()
     den = float(np.sum(r * r))
-    if den <= 0.0:
-        return 0.0
-    return float(np.sum(r[1:] * r[:-1]) / den)
+    return float(np.sum(r[1:] * r[:-1]) / den) if den > 0.0 else 0.0
 
 
 def _serial(geo: Geolocation, rho: float) -> float:
@@ -271,83 +287,67 @@ def _radii_and_logdet(base_km2: np.ndarray, errs: np.ndarray, scale, floor_km) -
         return radius, np.where(ok, np.log(np.where(ok, det, 1.0)), np.nan)
 
 
-def conformal_quantile(scores, level: float) -> float:
-    """Split-conformal radius: the ⌈(n + 1)·level⌉-th smallest score (inf when that exceeds n) [3]_."""
-    s = np.sort(np.asarray(scores, float))
-    k = math.ceil((s.size + 1) * float(level))
-    return float(s[k - 1]) if 1 <= k <= s.size else float("inf")
-
-
-def choose_calibration(geos: Sequence[Geolocation], errs_ne_km, *, method: str, chosen_on=(),
-                       floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS, by_flag: bool = True) -> EllipseCalibration:
-    """The floor and per-level radii per group of the mismatch flag (``by_flag=False``: pooled), as :func:`choose_pooled`."""
-    errs = np.asarray(errs_ne_km, float).reshape(len(geos), 2)
-    flags = np.array([bool(_mismatch(g, residual_lag1(g.residuals_deg))) for g in geos], bool)
-    if not by_flag or min(flags.sum(), (~flags).sum()) < MIN_GROUP:
-        return choose_pooled(geos, errs, method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
-    kw = dict(method=method, chosen_on=chosen_on, floors_km=floors_km, levels=levels)
-    plain, flagged = (choose_pooled([g for g, f in zip(geos, flags) if f == want], errs[flags == want], **kw)
-                      for want in (False, True))
-    return dataclasses.replace(plain, flagged=flagged)
-
-
-def choose_pooled(geos: Sequence[Geolocation], errs_ne_km, *, method: str, chosen_on=(),
-                  floors_km=FLOOR_GRID_KM, levels=COVERAGE_LEVELS) -> EllipseCalibration:
-    """The floor and per-level radii that development sequences call for, all in one group.
-
-    Parameters
-    ----------
-    geos : sequence of Geolocation
-        Solver results of the development sequences.
-    errs_ne_km : array_like [n, 2]
-        Truth − estimate of each, (north, east) at the estimate [km]
-        (:func:`local_north_east_km`).
-    method, chosen_on
-        Recorded in the result.
-    floors_km : sequence of float
-        The grid of floors s [km] searched (k = 1: the radii carry the scale).
-    levels : (float, float)
-        Coverages of the ellipses labelled 1σ and 2σ.
-    """
-    errs = np.asarray(errs_ne_km, float).reshape(len(geos), 2)
-    base = _solver_km2(geos)
-    floors = np.asarray(floors_km, float)
-    d, logdet = _radii_and_logdet(base, errs, np.ones_like(floors), floors)      # [floors, n]
-    r2 = np.array([conformal_quantile(row, levels[1]) for row in d])
-    # Mean log area of the 2σ ellipses, log(π r₂² √det C): the geometric-mean size of the valid sets.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        size = np.nanmean(2.0 * np.log(r2)[:, None] + 0.5 * logdet, axis=1)
-    size = np.where(np.isfinite(size), size, np.inf)
-    if not np.isfinite(size).any():
-        raise ValueError(f"{len(geos)} development sequences are too few (or too few finite) for conformal radii "
-                         f"at {max(levels):.3f}")
-    j = int(np.argmin(size))
-    r1, r2j = conformal_quantile(d[j], levels[0]), float(r2[j])
-    return EllipseCalibration(method, floor_km=float(floors[j]), radius_1sigma=float(r1), radius_2sigma=r2j,
-                              scale=1.0, n_dev=len(geos), chosen_on=tuple(chosen_on))
-
-
 def _calibration(method: str | None) -> tuple[str, EllipseCalibration]:
     name = method if method in CALIBRATIONS else DEFAULT_CALIBRATION_METHOD
     return name, CALIBRATIONS[name]
 
 
+def mismatch_score(geo: Geolocation, rho: float | None = None) -> float:
+    """The model-mismatch score u = max(log χ²ᵣ / log χ²₀, ρ / ρ₀) [-]; u > 1 is the ``model_mismatch`` flag.
+
+    Parameters
+    ----------
+    geo : Geolocation
+        The solver result (its robust reduced χ² and residuals).
+    rho : float, optional
+        Lag-1 correlation of its residuals (computed when omitted).
+    """
+    rho = residual_lag1(geo.residuals_deg) if rho is None else rho
+    chi2 = float(geo.chi2_reduced)
+    u_chi2 = math.log(chi2) / math.log(MISMATCH_CHI2) if math.isfinite(chi2) and chi2 > 0.0 else -math.inf
+    u_rho = rho / MISMATCH_LAG1 if math.isfinite(rho) else -math.inf
+    return float(max(u_chi2, u_rho))
+
+
+def mismatch_weight(score: float, band: float = MISMATCH_BAND) -> float:
+    """Weight w of the flagged group's ellipse at mismatch score u: clip((u − 1)/h + 1/2, 0, 1) [-] (step 5)."""
+    if not math.isfinite(score):
+        return 0.0 if score < 0 else 1.0
+    if band <= 0.0:
+        return float(score > 1.0)
+    return float(min(max((score - 1.0) / band + 0.5, 0.0), 1.0))
+
+
+def _blend(geo: Geolocation, cal: EllipseCalibration, w: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """C, r₁²·C and r₂²·C blended between the groups with weight w (step 5) [km²], and the floor [km]."""
+    parts = [(1.0 - w, cal.for_flag(False)), (w, cal.for_flag(True))] if cal.flagged is not None else [(1.0, cal)]
+    out = [np.zeros((2, 2)) for _ in range(3)]
+    for wt, c in parts:
+        if wt > 0.0:
+            c_km = ground_covariance_km2(geo, c.floor_km, scale=c.scale)
+            for k, r in enumerate((1.0, c.radius_1sigma, c.radius_2sigma)):
+                out[k] = out[k] + wt * r * r * c_km
+    return out[0], out[1], out[2], math.sqrt(sum(wt * c.floor_km ** 2 for wt, c in parts))
+
+
 def coverage_radii(geo: Geolocation, err_ne_km, *, method: str | None = None, raw: bool = False,
                    calibration: EllipseCalibration | None = None) -> tuple[float, float, float]:
-    """Where the truth lies relative to the reported ellipses: (d, d / r₁, d / r₂).
+    """Where the truth lies relative to the reported ellipses: (d, q₁, q₂).
 
-    ``d`` is the truth's Mahalanobis radius under k²·b·JΣJᵀ + s²I; a ratio ≤ 1
-    means inside the 1σ (2σ) ellipse. ``raw`` scores the solver's own
-    ellipse (no serial factor, no floor, radii 1 and 2).
+    ``d`` is the truth's Mahalanobis radius under C = k²·b·JΣJᵀ + s²I (in the
+    blend band, under the blended C), q₁ and q₂ its radii under the
+    reported 1σ and 2σ regions (outside the band d / r₁ and d / r₂); ≤ 1
+    means inside. ``raw`` scores the solver's own ellipse (no serial
+    factor, no floor, radii 1 and 2).
     """
     errs = np.asarray(err_ne_km, float)[None]
     if raw:
         d = float(_radii_and_logdet(_solver_km2([geo], serial=False), errs, 1.0, 0.0)[0][0])
         return d, d, d / 2.0
     cal = calibration if calibration is not None else _calibration(method)[1]
-    cal = cal.for_flag(bool(_mismatch(geo, residual_lag1(geo.residuals_deg))))
-    d = float(_radii_and_logdet(_solver_km2([geo]), errs, cal.scale, cal.floor_km)[0][0])
-    return d, d / cal.radius_1sigma, d / cal.radius_2sigma
+    mats = _blend(geo, cal, mismatch_weight(mismatch_score(geo), cal.band))[:3]
+    d, q1, q2 = (float(_radii_and_logdet(m[None], errs, 1.0, 0.0)[0][0]) for m in mats)
+    return d, q1, q2
 
 
 def _mismatch(geo: Geolocation, rho: float) -> tuple[str, ...]:
@@ -380,21 +380,21 @@ def calibrate_geolocation(geo: Geolocation, factor: float | None = _UNSET, *, me
         Explicit constants (overrides ``method``).
     """
     rho = residual_lag1(geo.residuals_deg)
-    reasons = _mismatch(geo, rho)
+    reasons, u = _mismatch(geo, rho), mismatch_score(geo, rho)
     if factor is not _UNSET:
         inflation = 1.0 if factor is None else _serial(geo, rho) * float(factor) ** 2
         cov = np.asarray(geo.cov_deg2, float) * inflation
         ellipse = _ellipses(geo.lat_deg, cov)[0] if inflation != 1.0 else geo.ellipse
         return CalibratedEllipse(cov_deg2=cov, ellipse=ellipse, inflation=float(inflation), residual_lag1=rho,
-                                 model_mismatch=bool(reasons), reasons=reasons)
+                                 model_mismatch=bool(reasons), reasons=reasons, mismatch_score=u)
     name, cal = (calibration.method, calibration) if calibration is not None else _calibration(method)
-    cal = cal.for_flag(bool(reasons))
+    w = mismatch_weight(u, cal.band) if cal.flagged is not None else float(bool(reasons))
     jinv = np.linalg.inv(_jacobian(geo.lat_deg))
-    c_km = ground_covariance_km2(geo, cal.floor_km, scale=cal.scale)
-    cov1, cov2 = (r**2 * (jinv @ c_km @ jinv.T) for r in (cal.radius_1sigma, cal.radius_2sigma))
+    _, m1, m2, floor = _blend(geo, cal, w)
+    cov1, cov2 = (jinv @ m @ jinv.T for m in (m1, m2))
     e1, e2 = _ellipses(geo.lat_deg, cov1, cov2)
     with np.errstate(invalid="ignore", divide="ignore"):
         inflation = float(np.sqrt(np.linalg.det(cov1) / np.linalg.det(np.asarray(geo.cov_deg2, float))))
     return CalibratedEllipse(cov_deg2=cov1, ellipse=e1, inflation=inflation,
                              residual_lag1=rho, model_mismatch=bool(reasons), reasons=reasons, ellipse_2sigma=e2,
-                             floor_km=cal.floor_km, calibration_method=name)
+                             floor_km=floor, calibration_method=name, mismatch_score=u, mismatch_weight=w)

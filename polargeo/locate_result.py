@@ -56,6 +56,8 @@ class LocateResult:
             "model_mismatch": None if c is None else c.model_mismatch,
             "mismatch_reasons": [] if c is None else list(c.reasons),
             "residual_lag1": None if c is None else finite_or_none(c.residual_lag1, 3),
+            "mismatch_score": None if c is None else finite_or_none(c.mismatch_score, 3),
+            "mismatch_weight": None if c is None else finite_or_none(c.mismatch_weight, 3),
             "ellipse_2sigma": None if c is None or c.ellipse_2sigma is None else c.ellipse_2sigma.to_dict(),
             "ellipse_coverage": None if c is None else [round(p, 3) for p in c.coverage],
             "ellipse_floor_km": None if c is None else finite_or_none(c.floor_km),

@@ -1,14 +1,19 @@
-"""The held-out coverage of ``bench/coverage.py``'s cached fits under another ellipse calibration.
+"""The held-out coverage of ``bench/coverage.py``'s cached fits under earlier ellipse calibrations.
 
 A diagnostic beside ``results/coverage/report.json``: the same held-out days
-and fits (the current draw, no new fit), scored with the pooled constants
-that commit c2b040e shipped (one set per method, chosen on the same four
-development worlds) instead of the per-flag constants of
-:mod:`inversion.ellipse_calibration`. It chooses nothing.
+and fits (the current draw, no new fit), scored instead of with the shipped
+constants of :mod:`inversion.ellipse_calibration` with
+
+* ``pooled``: the constants commit c2b040e shipped (one set per method,
+  chosen on the same four development worlds);
+* ``per_flag_hard``: the shipped per-flag constants without the blend across
+  the flag's thresholds (``band`` 0: what commit 0fb608c shipped).
+
+It chooses nothing.
 
 Usage: ``python scripts/coverage_compare.py [CACHE_DIR]`` (default
 ``out/coverage``; the fits must be there: run ``bench/coverage.py run`` first)
-→ ``results/coverage/pooled_comparison.json``.
+→ ``results/coverage/calibration_comparison.json``.
 """
 
 from __future__ import annotations
@@ -33,22 +38,26 @@ def _coverage_module():
 
 
 #: What the comparison keeps of each ``bench/coverage.py`` aggregate.
-KEYS = ("n", "cover_1sigma", "cover_2sigma", "cover_2sigma_flagged", "cover_2sigma_unflagged")
+KEYS = ("n", "cover_1sigma", "cover_2sigma", "cover_2sigma_flagged", "cover_2sigma_unflagged", "median_semi_major_1sigma_km")
 
 
 def compare(cache: Path) -> dict:
-    """Per method and world (and all): 1σ / 2σ coverage, and 2σ among flagged / unflagged, pooled constants."""
-    from inversion.ellipse_calibration import EllipseCalibration
+    """Per method, calibration and world (and all): 1σ / 2σ coverage, and 2σ among flagged / unflagged."""
+    import dataclasses
+
+    from inversion.ellipse_calibration import CALIBRATIONS, EllipseCalibration
 
     cov = _coverage_module()
     cases = [c for c in cov._cases() if not cov._is_dev(c[1])]
     scored = cov.score(cases, cov.fit_all(cache, cases, progress=False))
     out = {}
     for m, rows in scored.items():
-        cal = EllipseCalibration(m, *POOLED[m])
+        cals = {"pooled": EllipseCalibration(m, *POOLED[m]), "per_flag_hard": dataclasses.replace(CALIBRATIONS[m], band=0.0)}
         worlds = sorted({r["world"] for r in rows}) + ["all"]
-        aggs = {w: cov._agg([r for r in rows if w in ("all", r["world"])], m, "calibrated", cal) for w in worlds}
-        out[m] = {w: {k: a[k] for k in KEYS} for w, a in aggs.items()}
+        out[m] = {}
+        for name, cal in cals.items():
+            aggs = {w: cov._agg([r for r in rows if w in ("all", r["world"])], m, "calibrated", cal) for w in worlds}
+            out[m][name] = {w: {k: a[k] for k in KEYS} for w, a in aggs.items()}
     return out
 
 
@@ -62,9 +71,9 @@ def main(argv: list[str]) -> int:
            "git_commit": git_commit(ROOT)["commit"], "fit_code": cov.fit_code_id(), "held_out_draw": cov.HELD_OUT_DRAW,
            "pooled_constants": {m: dict(zip(("floor_km", "radius_1sigma", "radius_2sigma"), v)) for m, v in POOLED.items()},
            "methods": compare(cache)}
-    out = ROOT / "results" / "coverage" / "pooled_comparison.json"
+    out = ROOT / "results" / "coverage" / "calibration_comparison.json"
     write_json(out, rep)
-    print({m: v["all"] for m, v in rep["methods"].items()})
+    print({m: {c: a["all"] for c, a in v.items()} for m, v in rep["methods"].items()})
     print(f"wrote {shown_path(out)}")
     return 0
 

@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from inversion.ellipse_calibration import (CALIBRATIONS, COVERAGE_LEVELS, DEFAULT_CALIBRATION_METHOD, FLOOR_GRID_KM,
-                                           MIN_EFFECTIVE_SAMPLES, MIN_GROUP, MISMATCH_LAG1, EllipseCalibration, _jacobian,
-                                           calibrate_geolocation, choose_calibration, conformal_quantile,
-                                           coverage_radii, residual_lag1)
+from inversion.ellipse_calibration import (CALIBRATIONS, COVERAGE_LEVELS, DEFAULT_CALIBRATION_METHOD,
+                                           MIN_EFFECTIVE_SAMPLES, MIN_GROUP, MISMATCH_BAND, MISMATCH_CHI2, MISMATCH_LAG1,
+                                           EllipseCalibration, _jacobian, calibrate_geolocation, coverage_radii,
+                                           mismatch_score, mismatch_weight, residual_lag1)
+from inversion.ellipse_choice import FLOOR_GRID_KM, choose_calibration, conformal_quantile
 from inversion.geolocation_result import Ellipse, Geolocation
 
 
@@ -199,3 +200,50 @@ def test_too_few_development_sequences_in_a_group_share_one_set_of_constants():
         dev, dev_e, _ = _flagged_mix(np.random.default_rng(6), n_plain, n_flagged)
         cal = choose_calibration(dev, dev_e, method="few")
         assert cal.flagged is None and cal.n_dev == n_plain + n_flagged
+
+
+# ---------------------------------------------------------------- the blend across the flag's thresholds
+
+def test_mismatch_score_is_one_at_either_threshold_and_above_one_exactly_when_flagged():
+    # u = max(log χ² / log χ²₀, ρ / ρ₀): closed form at the thresholds themselves.
+    assert mismatch_score(_geo([1.0, -1.0] * 8, chi2=MISMATCH_CHI2)) == pytest.approx(1.0)
+    assert mismatch_score(_geo([1.0, -1.0] * 8, chi2=3.0)) == pytest.approx(0.5)      # log 3 / log 9
+    smooth = np.sin(np.linspace(0, np.pi, 16))
+    assert mismatch_score(_geo(smooth)) == pytest.approx(residual_lag1(smooth) / MISMATCH_LAG1)
+    for chi2 in (0.5, 8.9, 9.1, 30.0):
+        g = _geo([1.0, -1.0] * 8, chi2=chi2)
+        assert (mismatch_score(g) > 1.0) == calibrate_geolocation(g).model_mismatch
+    assert [mismatch_weight(u) for u in (0.0, 1.0 - MISMATCH_BAND / 2, 1.0, 1.0 + MISMATCH_BAND / 2, 3.0)] == \
+        pytest.approx([0.0, 0.0, 0.5, 1.0, 1.0])
+
+
+def test_the_ellipse_grows_continuously_across_the_flag_and_is_each_groups_outside_the_band():
+    cal = CALIBRATIONS["robust"]
+    plain = dataclasses.replace(cal, flagged=None)
+    small = ((1e-4, 0.0), (0.0, 2e-4))                    # a solver ellipse of ~1-2 km, as on a clear day
+
+    def semi(chi2, c=cal):
+        g = _geo([1.0, -1.0] * 8, chi2=chi2, cov=small)
+        return calibrate_geolocation(g, calibration=c).ellipse_2sigma.semi_major_km
+
+    below, above = MISMATCH_CHI2 * (1 - 1e-9), MISMATCH_CHI2 * (1 + 1e-9)
+    # The groups' own ellipses differ severalfold at the threshold (the old jump); the blend does not jump.
+    assert semi(above, cal.flagged) > 3.0 * semi(below, plain)
+    hard = dataclasses.replace(cal, band=0.0)
+    assert semi(above, hard) == pytest.approx(semi(above, cal.flagged)) and semi(below, hard) == semi(below, plain)
+    assert semi(above) == pytest.approx(semi(below), rel=1e-6)
+    chi2s = MISMATCH_CHI2 ** np.linspace(1 - MISMATCH_BAND, 1 + MISMATCH_BAND, 41)
+    axes = np.array([semi(c) for c in chi2s])
+    assert np.all(np.diff(axes) >= -1e-9) and axes[-1] > 3.0 * axes[0]
+    # Outside the band, exactly the group's ellipse (as per-flag constants gave before the blend).
+    assert semi(4.0) == pytest.approx(semi(4.0, plain), rel=1e-12)
+    assert semi(20.0) == pytest.approx(semi(20.0, cal.flagged), rel=1e-12)
+    # At the threshold, the mean of the two groups' regions; coverage_radii reads the same region.
+    g = _geo([1.0, -1.0] * 8, chi2=MISMATCH_CHI2, cov=small)
+    out = calibrate_geolocation(g, calibration=cal)
+    halves = [calibrate_geolocation(g, calibration=c).cov_deg2 for c in (plain, cal.flagged)]
+    assert out.mismatch_weight == pytest.approx(0.5) and np.allclose(out.cov_deg2, 0.5 * (halves[0] + halves[1]))
+    j = _jacobian(g.lat_deg)
+    axis = np.linalg.eigh(j @ out.cov_deg2 @ j.T)
+    edge = axis.eigenvectors[:, 1] * np.sqrt(axis.eigenvalues[1])      # on the reported 1σ ellipse
+    assert coverage_radii(g, edge, calibration=cal)[1] == pytest.approx(1.0, rel=1e-6)
