@@ -25,9 +25,10 @@ serializing kernels: processes that share tables but trace their own programs
 The key of a kernel is a hash of its name, its static configuration (the
 ``repr`` of hashable dataclasses and options), the argument signature (pytree
 structure, shapes, dtypes, weak types), the float64 flag, the versions of
-jax, jaxlib, equinox and optimistix, and the source of every loaded module of
-:mod:`inversion` and :mod:`physics` (the code a kernel can trace): any change
-to it makes new keys, never a stale program.
+jax, jaxlib, equinox and optimistix, and the source of every module of
+:mod:`inversion` and :mod:`physics` (the code a kernel can trace, whether or
+not it is loaded yet, so that the key does not depend on import order): any
+change to it makes new keys, never a stale program.
 
 References
 ----------
@@ -42,7 +43,6 @@ import hashlib
 import importlib.metadata
 import io
 import re
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -70,23 +70,17 @@ def set_array_store(store) -> None:
 
 
 def _code_version() -> str:
-    """Hash of the library versions and of the source of every loaded :mod:`inversion` / :mod:`physics` module."""
-    # Called per kernel call: resolve the files only when the set of loaded modules changes.
-    names = tuple(sorted(k for k in list(sys.modules) if k.partition(".")[0] in ("inversion", "physics")))
-    return _hash_sources(_source_paths(names))
+    """Hash of the library versions and of the source of every module of :mod:`inversion` and :mod:`physics`."""
+    return _hash_sources(_source_paths())
 
 
-@functools.lru_cache(maxsize=8)
-def _source_paths(names: tuple[str, ...]) -> tuple[Path, ...]:
+@functools.lru_cache(maxsize=1)
+def _source_paths() -> tuple[Path, ...]:
+    # Every file of both packages, not the modules loaded so far: a key must not depend on what the
+    # process happened to import before the kernel ran (an import moved earlier re-exported every kernel).
     root = Path(__file__).resolve().parents[1]
-    paths = set()
-    for name in names:
-        f = getattr(sys.modules.get(name), "__file__", None)
-        if f and f.endswith(".py"):
-            p = Path(f).resolve()
-            if p.parent.name in ("inversion", "physics") and p.parent.parent == root:
-                paths.add(p)
-    return tuple(sorted(paths))
+    return tuple(sorted(p for pkg in ("inversion", "physics") for p in (root / pkg).rglob("*.py")
+                        if "__pycache__" not in p.parts))
 
 
 @functools.lru_cache(maxsize=8)
@@ -98,7 +92,7 @@ def _hash_sources(paths: tuple[Path, ...]) -> str:
         except importlib.metadata.PackageNotFoundError:
             h.update(f"{pkg}=?;".encode())
     for path in paths:
-        h.update(path.name.encode())
+        h.update(f"{path.parent.name}/{path.name}".encode())
         h.update(path.read_bytes())
     return h.hexdigest()
 

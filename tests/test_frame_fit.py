@@ -294,3 +294,22 @@ def test_a_stored_constant_is_read_back_bit_for_bit_and_a_broken_copy_is_recompu
     for out in (first, again, broken):
         assert out.dtype == value.dtype
         np.testing.assert_array_equal(out, value)
+
+
+def test_kernel_keys_do_not_depend_on_which_modules_are_loaded(monkeypatch):
+    """inversion/compiled.py: the key hashes every source of inversion/ and physics/, not the modules
+    imported so far (a module imported earlier than usual once re-exported every kernel)."""
+    import sys
+
+    import jax.numpy as jnp
+
+    from inversion import compiled
+
+    args = (jnp.ones(2),)
+    key = compiled.kernel_key("k", (), args)
+    monkeypatch.delitem(sys.modules, "inversion.ellipse_choice", raising=False)
+    assert compiled.kernel_key("k", (), args) == key
+    import inversion.ellipse_choice  # noqa: F401  (loaded now: the key must not move)
+    assert compiled.kernel_key("k", (), args) == key
+    names = {f"{p.parent.name}/{p.name}" for p in compiled._source_paths()}
+    assert {"inversion/ellipse_choice.py", "physics/sun_halo.py", "inversion/frame_kernel.py"} <= names
