@@ -16,9 +16,10 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
   each of its stages (the starting frame fit, the warm frame passes, the
   nuisance steps, the last pass) in units of the baseline's;
 - locate: wall time of ``polargeo locate SEQUENCE --json`` as a fresh
-  process, cold (an empty JAX compilation cache) and warm (a second call
-  with the cache the first one filled; goal ≤ 5 s on 2 cores), with the
-  process's CPU time beside it (on a loaded machine the wall time says little).
+  process, cold (an empty JAX compilation cache) and warm (the median of
+  three later calls with the cache the first one filled; goal ≤ 5 s on 2
+  cores), with the process's CPU time beside it (on a loaded machine the
+  wall time says little).
 
 The sequence is synthetic, written in the sequence-folder format from the
 robust forward model itself (:class:`inversion.sequence_fit.RobustModel`:
@@ -242,8 +243,12 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def bench_locate(folder, method="robust"):
-    """``polargeo locate FOLDER --json`` in fresh processes: cold (empty JAX cache), then warm."""
+def bench_locate(folder, method="robust", warm_runs=3):
+    """``polargeo locate FOLDER --json`` in fresh processes: cold (empty JAX cache), then ``warm_runs`` warm.
+
+    A fresh process's wall time varies by seconds on a shared machine: the
+    warm figure is the median of its runs, with their range beside it.
+    """
     import json
 
     cmd = [sys.executable, "-c", "import sys; from polargeo.cli import main; main(sys.argv[1:])",
@@ -252,7 +257,7 @@ def bench_locate(folder, method="robust"):
         env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PLATFORMS="cpu")
         env.pop("POLARGEO_NO_JAX_CACHE", None)
         walls, cpus, est = [], [], None
-        for _ in range(2):
+        for _ in range(1 + max(int(warm_runs), 1)):
             t, c = time.perf_counter(), _children_cpu()
             p = subprocess.run(cmd, capture_output=True, text=True, env=env)
             walls.append(time.perf_counter() - t)
@@ -260,8 +265,10 @@ def bench_locate(folder, method="robust"):
             if p.returncode != 0:
                 raise SystemExit(f"polargeo locate failed ({p.returncode}): {p.stderr.strip()[-500:]}")
             est = json.loads(p.stdout)["properties"]
-    print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {walls[1]:.1f} s wall "
-          f"(CPU {cpus[0]:.1f} s, {cpus[1]:.1f} s)   goal warm <= 5")
+    warm, warm_cpu = np.median(walls[1:]), np.median(cpus[1:])
+    print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {warm:.1f} s wall "
+          f"(median of {len(walls) - 1}, {min(walls[1:]):.1f}-{max(walls[1:]):.1f} s; CPU {cpus[0]:.1f} s, "
+          f"{warm_cpu:.1f} s)   goal warm <= 5")
     print(f"  estimate lat {est['lat']:.4f} lon {est['lon']:.4f}, sigma NS/EW {est['sigma_ns_km']:.1f}/"
           f"{est['sigma_ew_km']:.1f} km, error {est['error_km']:.1f} km")
 
