@@ -164,15 +164,15 @@ class RobustModel:
                          lambda d: direct_skylight_stokes(e, h, camera, dolp_max=d, n_water=self.n_water),
                          table_stokes(sky, e, h, camera))
 
-        def level(j):
-            def one(e_s, h_s, zen, phi):
+        def image(j):
+            def level(e_s, h_s, zen, phi):
                 return parts(lambda f, p: single_scattering_stokes_at(e_s, h_s, zen, phi, **water(f, p))[..., :3],
                              lambda d: direct_skylight_stokes_at(e_s, h_s, zen, phi, dolp_max=d, n_water=self.n_water),
                              table_stokes_at(sky, e_s, h_s, zen, phi))[j]
-            return one
+            return in_tilted_frame(level, e, h, camera, self.surface_tilt)
 
-        return jnp.stack([in_tilted_frame(level(j), e, h, camera, self.surface_tilt)
-                          for j in range(5 + TABLE_COMPONENTS)])
+        # vmap over the image index: the parts do not depend on it, so they are traced and computed once.
+        return jax.vmap(image)(jnp.arange(5 + TABLE_COMPONENTS))
 
     @staticmethod
     def coefficients(t):
