@@ -74,6 +74,8 @@ import numpy as np
 
 from inversion.compiled import cached_array
 from inversion.frame_kernel import _unit_aop
+from physics.diffuse_polarization import (DIFFUSE_COMPONENTS, diffuse_polarization_stokes,
+                                          diffuse_polarization_stokes_at)
 from physics.direct_skylight import direct_skylight_stokes, direct_skylight_stokes_at
 from physics.single_scattering import single_scattering_stokes, single_scattering_stokes_at
 from physics.skylight import TABLE_PARTICLE_G, WATER_RHO, skylight_table, table_stokes, table_stokes_at
@@ -83,11 +85,17 @@ from physics.surface_tilt import in_tilted_frame
 
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
-NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky", "sun_halo")
+#: |aₖ| of the diffuse profile at most [per unit solar irradiance]: ~10x the polarized part of a
+#: particle-dominated sun term (median 0.001-0.004 over the image at suns of 10-60°).
+DIFFUSE_BOUND = 0.05
+#: The diffuse profile's weights a₁ … a_K (:mod:`physics.diffuse_polarization`) come last.
+DIFFUSE = tuple(f"diffuse_{k + 1}" for k in range(DIFFUSE_COMPONENTS))
+NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky", "sun_halo") + DIFFUSE
 BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
-          "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0), "sun_halo": (0.0, 5.0)}
+          "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0), "sun_halo": (0.0, 5.0)} | {
+          k: (-DIFFUSE_BOUND, DIFFUSE_BOUND) for k in DIFFUSE}
 PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6,
-                "direct_sky": 0.5, "sun_halo": 0.3}
+                "direct_sky": 0.5, "sun_halo": 0.3} | {k: 0.0 for k in DIFFUSE}
 PRIOR_LOGIT_SIGMA = 2.0
 #: The two particle p_max at which :meth:`RobustModel.basis` evaluates the sun term (any two would do).
 _P_LO, _P_HI = 0.25, 0.75
@@ -123,18 +131,21 @@ class RobustModel:
     def stokes(self, e, h, camera, margs):
         """Modelled (S0, S1, S2) [H, W, 3] at one sun (elevation [°], heading [°]) in the camera frame."""
         t, sky = margs
-        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(len(NUISANCES)))
+        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(6))
+        a = _bounded(t)[6:]
         water = dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
                      particle_p_max=p_max, depolarization=WATER_RHO)
         if not any(self.surface_tilt):
             sun = single_scattering_stokes(e, h, camera, **water)[..., :3]
             direct = direct_skylight_stokes(e, h, camera, dolp_max=delta, n_water=self.n_water)
-            return sun + _sky_term(table_stokes(sky, e, h, camera), t) + w * direct
+            diffuse = jnp.tensordot(a, diffuse_polarization_stokes(camera, self.n_water), axes=1)
+            return sun + _sky_term(table_stokes(sky, e, h, camera), t) + w * direct + diffuse
         # The level model in the surface's frame, rotated back into the camera's image.
         def level(e_s, h_s, zen, phi):
             direct = direct_skylight_stokes_at(e_s, h_s, zen, phi, dolp_max=delta, n_water=self.n_water)
+            diffuse = jnp.tensordot(a, diffuse_polarization_stokes_at(zen, phi, self.n_water), axes=1)
             return (single_scattering_stokes_at(e_s, h_s, zen, phi, **water)[..., :3]
-                    + _sky_term(table_stokes_at(sky, e_s, h_s, zen, phi), t) + w * direct)
+                    + _sky_term(table_stokes_at(sky, e_s, h_s, zen, phi), t) + w * direct + diffuse)
 
         return in_tilted_frame(level, e, h, camera, self.surface_tilt)
 
@@ -147,13 +158,14 @@ class RobustModel:
         """Images B [J, H, W, 3] with :meth:`stokes` = Σⱼ cⱼ(θ)·Bⱼ (:meth:`coefficients`) at one sun.
 
         The sun term at f = 0 and at f = 1 for two p_max (it is affine in f and
-        in f·p_max), the direct sky at δ = 0 and 1 (affine in δ), then the
-        :func:`sky_table` components (``sky`` must be the full table).
+        in f·p_max), the direct sky at δ = 0 and 1 (affine in δ), the
+        :func:`sky_table` components (``sky`` must be the full table), then
+        the diffuse profile's hats.
         """
-        def parts(sun, direct, table):
+        def parts(sun, direct, table, diffuse):
             mol, pa, pb = sun(0.0, _P_LO), sun(1.0, _P_LO), sun(1.0, _P_HI)
             d0, d1 = direct(0.0), direct(1.0)
-            return jnp.concatenate([jnp.stack([mol, pa, pb - pa, d0, d1 - d0]), jnp.moveaxis(table, -2, 0)])
+            return jnp.concatenate([jnp.stack([mol, pa, pb - pa, d0, d1 - d0]), jnp.moveaxis(table, -2, 0), diffuse])
 
         def water(f, p):
             return dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
@@ -162,30 +174,34 @@ class RobustModel:
         if not any(self.surface_tilt):
             return parts(lambda f, p: single_scattering_stokes(e, h, camera, **water(f, p))[..., :3],
                          lambda d: direct_skylight_stokes(e, h, camera, dolp_max=d, n_water=self.n_water),
-                         table_stokes(sky, e, h, camera))
+                         table_stokes(sky, e, h, camera), diffuse_polarization_stokes(camera, self.n_water))
 
         def image(j):
             def level(e_s, h_s, zen, phi):
                 return parts(lambda f, p: single_scattering_stokes_at(e_s, h_s, zen, phi, **water(f, p))[..., :3],
                              lambda d: direct_skylight_stokes_at(e_s, h_s, zen, phi, dolp_max=d, n_water=self.n_water),
-                             table_stokes_at(sky, e_s, h_s, zen, phi))[j]
+                             table_stokes_at(sky, e_s, h_s, zen, phi),
+                             diffuse_polarization_stokes_at(zen, phi, self.n_water))[j]
             return in_tilted_frame(level, e, h, camera, self.surface_tilt)
 
         # vmap over the image index: the parts do not depend on it, so they are traced and computed once.
-        return jax.vmap(image)(jnp.arange(5 + TABLE_COMPONENTS))
+        return jax.vmap(image)(jnp.arange(BASIS_IMAGES))
 
     @staticmethod
     def coefficients(t):
         """The weights c(θ) [J] of :meth:`basis` at logits ``t``."""
-        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(len(NUISANCES)))
+        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(6))
         s = (p_max - _P_LO) / (_P_HI - _P_LO)
         # The tables' weights: _sky_term is linear in its components, so it maps the identity onto them.
         eye = jnp.broadcast_to(jnp.eye(TABLE_COMPONENTS, dtype=f.dtype)[:, :, None], (TABLE_COMPONENTS,) * 2 + (3,))
-        return jnp.concatenate([jnp.stack([1.0 - f, f, f * s, w, w * delta]), _sky_term(eye, t)[:, 0]])
+        return jnp.concatenate([jnp.stack([1.0 - f, f, f * s, w, w * delta]), _sky_term(eye, t)[:, 0],
+                                _bounded(t)[6:]])
 
 
 #: Components of :func:`sky_table`: the scattered sky's 4, then the halo's (molecules, particles) per order.
 TABLE_COMPONENTS = 4 + 2 * HALO_ORDERS
+#: Images of :meth:`RobustModel.basis`: the sun's 3, the direct sky's 2, the table's, the diffuse hats.
+BASIS_IMAGES = 5 + TABLE_COMPONENTS + DIFFUSE_COMPONENTS
 
 
 def _sky_term(k, t):
@@ -194,7 +210,7 @@ def _sky_term(k, t):
         return k[..., 0, :]
     if k.shape[-2] != TABLE_COMPONENTS:   # JAX clamps out-of-range indices: another table would pass silently
         raise ValueError(f"the sky table needs {TABLE_COMPONENTS} components (sky_table), got {k.shape[-2]}")
-    f, _, r, delta, _, tau = (_bounded(t)[i] for i in range(len(NUISANCES)))
+    f, _, r, delta, _, tau = (_bounded(t)[i] for i in range(6))
     sky = r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
     return sky + halo_stokes(k[..., 4:, :], tau, f)
 

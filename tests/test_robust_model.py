@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from inversion.robust_model import NUISANCES, RobustModel, _unbounded, sky_table
+from inversion.robust_model import BASIS_IMAGES, BOUNDS, NUISANCES, RobustModel, _unbounded, sky_table
 from physics.fisheye import FisheyeCamera
 
 CAM = FisheyeCamera.square(16)
@@ -21,9 +21,10 @@ def test_the_basis_mix_is_the_model_at_any_nuisances(tilt):
     rng = np.random.default_rng(3)
     for e, h in ((8.0, 40.0), (35.0, 200.0), (72.0, 310.0)):
         basis = model.basis(e, h, CAM, sky)
-        assert basis.shape == (5 + sky.shape[-2],) + (CAM.height, CAM.width, 3)
+        assert basis.shape == (BASIS_IMAGES,) + (CAM.height, CAM.width, 3)
         for _ in range(3):
-            t = jnp.asarray(_unbounded(rng.uniform(0.05, 0.95, len(NUISANCES)) * [1, 0.8, 2, 1, 5, 5] + [0, 0.1, 0, 0, 0, 0]))
+            t = jnp.asarray(_unbounded([lo + (hi - lo) * rng.uniform(0.05, 0.95) for lo, hi in
+                                        (BOUNDS[k] for k in NUISANCES)]))
             direct = np.asarray(model.stokes(e, h, CAM, (t, sky)))
             mixed = np.asarray(jnp.tensordot(model.coefficients(t), basis, axes=1))
             assert np.abs(direct[..., 1:]).max() > 0
