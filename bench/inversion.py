@@ -150,7 +150,7 @@ def bench_solver(repeat, n_seq):
 
 #: The synthetic sequence's nuisances (particle fraction, particle p_max, sky ratio, sky DoLP, direct sky).
 SYNTHETIC_NUISANCES = {"particle_fraction": 0.8, "particle_p_max": 0.4, "sky_ratio": 0.25, "sky_dolp_max": 0.7,
-                       "direct_sky": 0.6, "sun_halo": 0.5, "diffuse_1": 0.0, "diffuse_2": -0.001,
+                       "direct_sky": 0.6, "sun_halo": 0.5, "diffuse_1": -0.0005, "diffuse_2": -0.001,
                        "diffuse_3": -0.002, "diffuse_4": -0.002}
 SYNTHETIC_PLACE = (24.66, -81.45, "2025-12-20")
 

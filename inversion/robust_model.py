@@ -86,16 +86,18 @@ from physics.surface_tilt import in_tilted_frame
 #: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
 #: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
 #: |aₖ| of the diffuse profile at most [per unit solar irradiance]: ~10x the polarized part of a
-#: particle-dominated sun term (median 0.001-0.004 over the image at suns of 10-60°).
+#: particle-dominated sun term (median 0.001-0.004 over the image at suns of 10-60°). aₖ ≤ 0: the
+#: diffuse light's E-vector is horizontal (Q < 0 in the view's (e_θ, ·) basis; Waterman 1954).
 DIFFUSE_BOUND = 0.05
+DIFFUSE_PRIOR_CENTRE = -0.001
 #: The diffuse profile's weights a₁ … a_K (:mod:`physics.diffuse_polarization`) come last.
 DIFFUSE = tuple(f"diffuse_{k + 1}" for k in range(DIFFUSE_COMPONENTS))
 NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky", "sun_halo") + DIFFUSE
 BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
           "sky_dolp_max": (0.0, 1.0), "direct_sky": (0.0, 5.0), "sun_halo": (0.0, 5.0)} | {
-          k: (-DIFFUSE_BOUND, DIFFUSE_BOUND) for k in DIFFUSE}
+          k: (-DIFFUSE_BOUND, 0.0) for k in DIFFUSE}
 PRIOR_CENTRE = {"particle_fraction": 0.9, "particle_p_max": 0.5, "sky_ratio": 0.15, "sky_dolp_max": 0.6,
-                "direct_sky": 0.5, "sun_halo": 0.3} | {k: 0.0 for k in DIFFUSE}
+                "direct_sky": 0.5, "sun_halo": 0.3} | {k: DIFFUSE_PRIOR_CENTRE for k in DIFFUSE}
 PRIOR_LOGIT_SIGMA = 2.0
 #: The two particle p_max at which :meth:`RobustModel.basis` evaluates the sun term (any two would do).
 _P_LO, _P_HI = 0.25, 0.75

@@ -18,7 +18,7 @@ from physics.fisheye import FisheyeCamera
 
 CAM = FisheyeCamera.square(32)
 TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7, "direct_sky": 1.2,
-        "sun_halo": 0.6, "diffuse_1": 0.0, "diffuse_2": -0.001, "diffuse_3": -0.002, "diffuse_4": -0.002}
+        "sun_halo": 0.6, "diffuse_1": -0.0005, "diffuse_2": -0.001, "diffuse_3": -0.002, "diffuse_4": -0.002}
 ELEV = np.array([12.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 78.0])
 HEAD = np.array([100.0, 110.0, 125.0, 145.0, 180.0, 220.0, 245.0, 260.0])
 
