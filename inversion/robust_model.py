@@ -20,12 +20,18 @@ the light that a real water and sky add to it, each a physics term:
   the same sky refracted straight to the camera, weighted by w: in clear,
   shallow water it outshines everything scattered inside the window. It is
   evaluated per pixel (its edge at the critical angle is too sharp for the
-  scattered sky's table).
+  scattered sky's table);
+* diffuse light (:mod:`physics.diffuse_polarization`): light scattered many
+  times, symmetric about the vertical, polarized along or across each
+  view's vertical plane with a free profile in the zenith angle,
+  Q(θ) = Σₖ aₖ Λₖ(θ): it takes up what the once-scattered sky leaves of an
+  overcast sky's multiply scattered light, and the diffuse part of
+  multiply scattered sunlight.
 
 Modelled Stokes (S1, S2) per pixel::
 
     S = S_sun(e, h; f, p_max) + r·[(1 − f)(K₀ᵐ + δ K_δᵐ) + f (K₀ᵖ + δ K_δᵖ)](e, h)
-        + Σₖ τᵏ/k!·[(1 − f) Hₖᵐ + f Hₖᵖ](e, h) + w·D(e, h; δ)
+        + Σₖ τᵏ/k!·[(1 − f) Hₖᵐ + f Hₖᵖ](e, h) + w·D(e, h; δ) + Σₖ aₖ Λₖ
 
 Every term is affine in each nuisance but τ, whose powers weight table
 components, so at a fixed sun the model is a fixed mix of images:
@@ -51,7 +57,11 @@ a logistic map and a weak pull toward a centre):
 * τ ∈ [0, 5], centre 0.3 — the scattering optical depth b·ℓ of the path
   (ℓ as above): ≈ 0.2 in a clear lake 1 m deep, ≈ 0.8 in coastal water
   1 m deep, a few in turbid water (what sun-only Mitsuba renders are fitted
-  with, tests/test_sun_halo.py).
+  with, tests/test_sun_halo.py);
+* aₖ ∈ [−0.05, 0], centre −0.001 — the diffuse light's signed Q at the
+  profile's nodes [per unit solar irradiance, like the sun term]: ≤ 0, a
+  horizontal E-vector, as measured under water (Waterman 1954; Timofeeva
+  1962); up to ~10× the polarized part of a particle-dominated sun term.
 
 References
 ----------
@@ -60,6 +70,7 @@ References
 .. [2] K. J. Voss, E. S. Fry, Applied Optics 23(23), 4427 (1984).
 .. [3] K. L. Coulson, *Polarization and Intensity of Light in the Atmosphere* (1988).
 .. [4] M. Iqbal, *An Introduction to Solar Radiation*, Academic Press (1983).
+.. [5] T. H. Waterman, "Polarization patterns in submarine illumination", Science 120, 927 (1954).
 """
 
 from __future__ import annotations

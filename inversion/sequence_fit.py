@@ -2,10 +2,11 @@
 
 The forward model is :class:`inversion.robust_model.RobustModel`: the
 pure-water sun term of :mod:`inversion.frame_fit` plus particles, scattered
-skylight, multiply scattered sunlight and the direct sky, with six
-nuisances θ shared by the sequence under stated priors.
+skylight, multiply scattered sunlight, the direct sky and the diffuse
+light's polarization, with ten nuisances θ shared by the sequence under
+stated priors.
 
-Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w, τ). The fit
+Unknowns: per frame (e, h); per sequence θ = (f, p_max, r, δ, w, τ, a₁ … a₄). The fit
 starts from today's pure-water frame fit (grid search, two starts) and
 alternates (block coordinate descent, each block an optimistix
 Levenberg–Marquardt with ``throw=False``): frames given θ (the vmapped,

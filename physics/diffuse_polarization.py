@@ -16,9 +16,9 @@ sky, so it is left free:
     Q(θ) = Σₖ aₖ Λₖ(θ),   U = 0,
 
 Λₖ the piecewise-linear hats on the nodes θc + (0, 15, 30, 45)° (θc the
-critical angle; zero at θc − 15° and above the window's middle, flat past
-the last node), a_k [same units as the other terms: per unit solar
-irradiance] fitted. The term carries no information on the sun (it is the
+critical angle; zero below θc − 15°, flat past the last node), aₖ [same
+units as the other terms: per unit solar irradiance] fitted; aₖ < 0 is the
+measured horizontal E-vector. The term carries no information on the sun (it is the
 same at every sun), which is why adding it costs the elevation little: it
 takes up the symmetric part of the mismatch that the single-scattering
 terms leave, most of all outside Snell's window, where the once-scattered
