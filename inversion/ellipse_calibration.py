@@ -146,13 +146,13 @@ class EllipseCalibration:
 
 
 #: Per-method constants, chosen by ``bench/coverage.py choose`` on the development worlds only (128 days, two
-#: of four with multiple scattering; 2026-12-21; fit code 45f96cb9ecf5e06b, analytic's fits as at f1fefe1d).
+#: of four with multiple scattering; 2026-12-21; fit code 0302a407976a1cbe, analytic's fits as at f1fefe1d).
 _DEV = dict(scale=1.0, chosen_on=("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid"))
 CALIBRATIONS: dict[str, EllipseCalibration] = {
     "robust": EllipseCalibration(
-        "robust", floor_km=0.0, radius_1sigma=0.3174871860252294, radius_2sigma=1.8617309976371061, n_dev=100,
-        flagged=EllipseCalibration("robust", floor_km=215.2694823049509, radius_1sigma=0.7647384696206233,
-                                   radius_2sigma=1.3723823908380093, n_dev=28, **_DEV), **_DEV),
+        "robust", floor_km=0.0, radius_1sigma=0.335453273707987, radius_2sigma=1.8540589209935356, n_dev=101,
+        flagged=EllipseCalibration("robust", floor_km=8192.0, radius_1sigma=0.01965782804824593,
+                                   radius_2sigma=0.03607692508052768, n_dev=27, **_DEV), **_DEV),
     "analytic": EllipseCalibration(
         "analytic", floor_km=0.0, radius_1sigma=0.26793695102375936, radius_2sigma=2.118278149448479, n_dev=68,
         flagged=EllipseCalibration("analytic", floor_km=0.0, radius_1sigma=1.2472910519202647,

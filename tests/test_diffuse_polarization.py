@@ -65,7 +65,8 @@ def test_the_multiply_scattered_overcast_sky_is_taken_up_with_a_horizontal_e_vec
                  overcast_fraction=1.0, depth_m=1.0)
     sc.params["sun.irradiance"] = 0.0
     sc.params.update()
-    R = np.asarray(sc.render(spp=spp, seed=5))[..., :3]
+    R1, R2 = (np.asarray(sc.render(spp=spp, seed=s))[..., :3] for s in (5, 6))
+    R = 0.5 * (R1 + R2)
     comp = np.asarray(table_stokes(jnp.asarray(skylight_table().values), e, az - hd, cam))
     f = w.particle_fraction
     K = (1 - f) * comp[..., 0, :] + f * comp[..., 2, :]            # the once-scattered unpolarized sky (δ = 0)
@@ -75,6 +76,7 @@ def test_the_multiply_scattered_overcast_sky_is_taken_up_with_a_horizontal_e_vec
     # Pixels whose footprint (~6° here) stays clear of the window's steep edge.
     keep = inside & (np.abs(zen - float(critical_angle_deg())) > 7.0) & (zen < 88.0)
     y = R[..., 1:][keep].ravel()
+    noise = 0.5 * np.linalg.norm((R1 - R2)[..., 1:][keep]) / np.linalg.norm(y)   # the mean's noise, relative
     cols = [K[..., 1:][keep].ravel(), D[..., 1:][keep].ravel()]
 
     def fit(columns):
@@ -85,9 +87,11 @@ def test_the_multiply_scattered_overcast_sky_is_taken_up_with_a_horizontal_e_vec
 
     _, without = fit(cols)
     c, with_profile = fit(cols + [-H[k][..., 1:][keep].ravel() for k in range(DIFFUSE_COMPONENTS)])
-    print(f"relative residual without the profile {without:.3f}, with {with_profile:.3f}; -a = {c[2:]}")
-    # Measured 2026-12-21 (32 px, 1024 spp): 0.11 -> 0.06, the rest being Monte Carlo noise (a 64 px,
-    # 2 x 2048 spp render: 0.100 -> 0.040, where the single-scattering render, path depth 3, leaves 0.044).
-    assert with_profile < 0.7 * without
+    excess = [np.sqrt(max(r**2 - noise**2, 0.0)) for r in (without, with_profile)]
+    print(f"relative residual without the profile {without:.3f}, with {with_profile:.3f}, noise {noise:.3f}; "
+          f"beyond the noise {excess[0]:.3f} -> {excess[1]:.3f}; -a = {c[2:]}")
+    # Measured 2026-12-21: 32 px, 2 x 1024 spp, beyond the noise 0.082 -> 0.015; a 64 px, 2 x 2048 spp render:
+    # relative residual 0.100 -> 0.040, where the render without multiple scattering (path depth 3) leaves 0.044.
+    assert excess[1] < 0.5 * excess[0]
     # The horizontal E-vector carries it: the outer nodes (outside the window) take weight.
     assert c[2 + 1:].max() > 0.0 and c[2:].sum() > 0.0
