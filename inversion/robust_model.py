@@ -94,14 +94,14 @@ from physics.snell import N_WATER
 from physics.sun_halo import HALO_ORDERS, halo_stokes, halo_table
 from physics.surface_tilt import in_tilted_frame
 
-#: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
-#: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range).
 #: |aₖ| of the diffuse profile at most [per unit solar irradiance]: ~10x the polarized part of a
 #: particle-dominated sun term (median 0.001-0.004 over the image at suns of 10-60°). aₖ ≤ 0: the
 #: diffuse light's E-vector is horizontal (Q < 0 in the view's (e_θ, ·) basis; Waterman 1954).
 DIFFUSE_BOUND = 0.05
 DIFFUSE_PRIOR_CENTRE = -0.001
-#: The diffuse profile's weights a₁ … a_K (:mod:`physics.diffuse_polarization`) come last.
+#: Nuisance names, their bounds and prior centres (module docstring), and the prior's width in the
+#: unbounded (logit) coordinate: 2.0 is weak (a ±2 logit swing spans most of the range). The diffuse
+#: profile's weights a₁ … a_K (:mod:`physics.diffuse_polarization`) come last.
 DIFFUSE = tuple(f"diffuse_{k + 1}" for k in range(DIFFUSE_COMPONENTS))
 NUISANCES = ("particle_fraction", "particle_p_max", "sky_ratio", "sky_dolp_max", "direct_sky", "sun_halo") + DIFFUSE
 BOUNDS = {"particle_fraction": (0.0, 1.0), "particle_p_max": (0.1, 0.9), "sky_ratio": (0.0, 2.0),
@@ -118,6 +118,13 @@ def _bounded(t):
     lo = jnp.array([BOUNDS[k][0] for k in NUISANCES])
     hi = jnp.array([BOUNDS[k][1] for k in NUISANCES])
     return lo + (hi - lo) * jax.nn.sigmoid(t)
+
+
+def _split(t):
+    """The six scalar nuisances and the diffuse weights [K] of logits ``t``, in their physical units."""
+    v = _bounded(t)
+    n = len(NUISANCES) - DIFFUSE_COMPONENTS
+    return tuple(v[i] for i in range(n)), v[n:]
 
 
 def _unbounded(values) -> np.ndarray:
@@ -144,8 +151,7 @@ class RobustModel:
     def stokes(self, e, h, camera, margs):
         """Modelled (S0, S1, S2) [H, W, 3] at one sun (elevation [°], heading [°]) in the camera frame."""
         t, sky = margs
-        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(6))
-        a = _bounded(t)[6:]
+        (f, p_max, _, delta, w, _), a = _split(t)
         water = dict(n_water=self.n_water, particle_fraction=f, particle_g=TABLE_PARTICLE_G,
                      particle_p_max=p_max, depolarization=WATER_RHO)
         if not any(self.surface_tilt):
@@ -203,12 +209,11 @@ class RobustModel:
     @staticmethod
     def coefficients(t):
         """The weights c(θ) [J] of :meth:`basis` at logits ``t``."""
-        f, p_max, _, delta, w, _ = (_bounded(t)[i] for i in range(6))
+        (f, p_max, _, delta, w, _), a = _split(t)
         s = (p_max - _P_LO) / (_P_HI - _P_LO)
         # The tables' weights: _sky_term is linear in its components, so it maps the identity onto them.
         eye = jnp.broadcast_to(jnp.eye(TABLE_COMPONENTS, dtype=f.dtype)[:, :, None], (TABLE_COMPONENTS,) * 2 + (3,))
-        return jnp.concatenate([jnp.stack([1.0 - f, f, f * s, w, w * delta]), _sky_term(eye, t)[:, 0],
-                                _bounded(t)[6:]])
+        return jnp.concatenate([jnp.stack([1.0 - f, f, f * s, w, w * delta]), _sky_term(eye, t)[:, 0], a])
 
 
 #: Components of :func:`sky_table`: the scattered sky's 4, then the halo's (molecules, particles) per order.
@@ -223,7 +228,7 @@ def _sky_term(k, t):
         return k[..., 0, :]
     if k.shape[-2] != TABLE_COMPONENTS:   # JAX clamps out-of-range indices: another table would pass silently
         raise ValueError(f"the sky table needs {TABLE_COMPONENTS} components (sky_table), got {k.shape[-2]}")
-    f, _, r, delta, _, tau = (_bounded(t)[i] for i in range(6))
+    (f, _, r, delta, _, tau), _ = _split(t)
     sky = r * ((1.0 - f) * (k[..., 0, :] + delta * k[..., 1, :]) + f * (k[..., 2, :] + delta * k[..., 3, :]))
     return sky + halo_stokes(k[..., 4:, :], tau, f)
 
