@@ -19,7 +19,8 @@ Prints, for the default JAX configuration (float32; ``--x64`` for float64):
   process, cold (an empty JAX compilation cache) and warm (the median of
   three later calls with the cache the first one filled; goal ≤ 5 s on 2
   cores), with the process's CPU time beside it (on a loaded machine the
-  wall time says little).
+  wall time says little), and the number of XLA programs a warm call still
+  builds or reads back from the cache (JAX's compile log).
 
 The sequence is synthetic, written in the sequence-folder format from the
 robust forward model itself (:class:`inversion.sequence_fit.RobustModel`:
@@ -266,10 +267,16 @@ def bench_locate(folder, method="robust", warm_runs=3):
             if p.returncode != 0:
                 raise SystemExit(f"polargeo locate failed ({p.returncode}): {p.stderr.strip()[-500:]}")
             est = json.loads(p.stdout)["properties"]
+        # One more warm process with JAX's compile log on: how many XLA programs a warm call still
+        # builds or reads back from the cache (each eager operation is one; each costs a cache read).
+        p = subprocess.run(cmd, capture_output=True, text=True, env=dict(env, JAX_LOG_COMPILES="1"))
+        programs = sum(line.lstrip().startswith("Compiling ") or " Compiling " in line
+                       for line in p.stderr.splitlines())
     warm, warm_cpu = np.median(walls[1:]), np.median(cpus[1:])
     print(f"locate --method {method} ({folder}): cold {walls[0]:.1f} s, warm {warm:.1f} s wall "
           f"(median of {len(walls) - 1}, {min(walls[1:]):.1f}-{max(walls[1:]):.1f} s; CPU {cpus[0]:.1f} s, "
           f"{warm_cpu:.1f} s)   goal warm <= 5")
+    print(f"  XLA programs a warm call builds or reads from the compilation cache: {programs}")
     print(f"  estimate lat {est['lat']:.4f} lon {est['lon']:.4f}, sigma NS/EW {est['sigma_ns_km']:.1f}/"
           f"{est['sigma_ew_km']:.1f} km, error {est['error_km']:.1f} km")
 

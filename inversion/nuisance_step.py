@@ -106,11 +106,15 @@ def _alternate_solver(camera, model, loss, max_steps):
     return jitted_least_squares(_fixed_frame_residuals(camera, model, loss), max_steps)
 
 
+#: Step 2 of the frame fit over a stack of frames, one compiled program (called from host code).
+_observed_frames = jax.jit(jax.vmap(_observed))
+
+
 def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=False, max_steps=40):
     """θ given up to ``NUISANCE_FRAMES`` usable frames: frames held fixed (alternation) or fitted jointly."""
     idx = np.flatnonzero(keep)
     idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, min(NUISANCE_FRAMES, idx.size))).astype(int))]
-    u_obs, w, _, _, _ = jax.vmap(_observed)(jnp.asarray(sb[idx]), jnp.asarray(ub[idx]))
+    u_obs, w, _, _, _ = _observed_frames(jnp.asarray(sb[idx]), jnp.asarray(ub[idx]))
     scale = jnp.asarray(out["scale"][idx], u_obs.dtype)
     y = jnp.asarray(out["y"][idx], u_obs.dtype)
     t0 = jnp.asarray(t0, u_obs.dtype)

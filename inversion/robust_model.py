@@ -114,6 +114,7 @@ PRIOR_LOGIT_SIGMA = 2.0
 _P_LO, _P_HI = 0.25, 0.75
 
 
+@jax.jit     # one program: the sequence fit calls it from host code each round
 def _bounded(t):
     lo = jnp.array([BOUNDS[k][0] for k in NUISANCES])
     hi = jnp.array([BOUNDS[k][1] for k in NUISANCES])
@@ -233,6 +234,7 @@ def _sky_term(k, t):
     return sky + halo_stokes(k[..., 4:, :], tau, f)
 
 
+@jax.jit     # called from host code once per round: one program, not some thirty eager operations
 def combined_sky(t, sky):
     """The sky table's components summed with the weights of θ: [E, T, A, 1, 3] (a 6x cheaper lookup)."""
     return _sky_term(sky, jnp.asarray(t))[..., None, :]

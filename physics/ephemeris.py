@@ -26,6 +26,7 @@ References
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -95,6 +96,18 @@ def sun_elevation_azimuth(terms: SunTimeTerms, lat_deg, lon_deg, height_m=0.0):
     require_range("latitude", lat_deg, -90.0, 90.0, unit="°")
     require_finite("longitude", lon_deg)
     require_finite("height_m", height_m)
+    return _topocentric(terms.x, terms.y, terms.z, terms.distance_au, lat_deg, lon_deg, height_m)
+
+
+@jax.jit
+def _topocentric(x, y, z, distance_au, lat_deg, lon_deg, height_m):
+    """The arithmetic of :func:`sun_elevation_azimuth`, compiled as one program.
+
+    One XLA program instead of some thirty eager operations: called from
+    host code (the sun-track check, the grid search) each eager operation
+    would be compiled, or read back from the persistent compilation cache,
+    on its own in every fresh process.
+    """
     lat = jnp.asarray(lat_deg)
     lon = jnp.asarray(lon_deg)
     dtype = jnp.result_type(lat, lon)
@@ -102,9 +115,9 @@ def sun_elevation_azimuth(terms: SunTimeTerms, lat_deg, lon_deg, height_m=0.0):
         dtype = jnp.result_type(float)
     lat, lon = lat.astype(dtype), lon.astype(dtype)
     h = jnp.asarray(height_m, dtype=dtype)
-    sx, sy, sz = (jnp.asarray(v, dtype=dtype) for v in (terms.x, terms.y, terms.z))
+    sx, sy, sz = (jnp.asarray(v, dtype=dtype) for v in (x, y, z))
     # Observer offset per unit sun distance: a / (R·AU) ≈ 4.26e-5 (8.794″).
-    k = (WGS84_A_M / AU_M) / jnp.asarray(terms.distance_au, dtype=dtype)
+    k = (WGS84_A_M / AU_M) / jnp.asarray(distance_au, dtype=dtype)
 
     phi, lam = jnp.radians(lat), jnp.radians(lon)
     sp, cp = jnp.sin(phi), jnp.cos(phi)

@@ -14,9 +14,11 @@ AoP = φ + β.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 
 from physics.validate import require_range
@@ -115,10 +117,16 @@ def pixel_polar(camera: FisheyeCamera, offset_px=(0.0, 0.0)):
     inside : Array [H, W] of bool
         True inside the image circle (θ ≤ fov/2).
     """
+    return _pixel_polar(camera, (float(offset_px[0]), float(offset_px[1])))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _pixel_polar(camera: FisheyeCamera, offset_px: tuple[float, float]):
+    """:func:`pixel_polar` as one compiled program per camera (host callers: one compile, not a dozen)."""
     rows = jnp.arange(camera.height, dtype=float)[:, None]
     cols = jnp.arange(camera.width, dtype=float)[None, :]
-    x = cols + float(offset_px[0]) - camera.cx
-    y = -(rows + float(offset_px[1]) - camera.cy)
+    x = cols + offset_px[0] - camera.cx
+    y = -(rows + offset_px[1] - camera.cy)
     r = jnp.hypot(x, y)
     zenith = jnp.degrees(r / camera.focal_px_per_rad)
     phi = jnp.degrees(jnp.arctan2(y, x))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -216,6 +217,12 @@ def km_per_degree(lat_deg):
     .. [1] NIMA TR8350.2 (2000), §4 (radii of curvature of the ellipsoid).
     """
     require_range("latitude", lat_deg, -90.0, 90.0, unit="°")
+    return _km_per_degree(lat_deg)
+
+
+@jax.jit
+def _km_per_degree(lat_deg):
+    """The arithmetic of :func:`km_per_degree` as one compiled program (host callers: one compile, not seven)."""
     phi = jnp.radians(jnp.asarray(lat_deg))
     w2 = 1.0 - WGS84_E2 * jnp.sin(phi) ** 2
     m = WGS84_A_KM * (1.0 - WGS84_E2) / w2 ** 1.5

@@ -118,14 +118,30 @@ class _SharedArrays:
             lock.close()
 
 
+def _session_root(tmp_path_factory):
+    """The folder every xdist worker of this test session shares (fresh each session)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@pytest.fixture(scope="session")
+def subprocess_jax_cache(tmp_path_factory):
+    """JAX's compilation cache for the ``polargeo`` processes the tests start, shared by the session.
+
+    Their model tables and compiled kernels (float32, unlike the workers' own
+    float64 programs) are then made once per session, not once per test module.
+    """
+    folder = _session_root(tmp_path_factory) / "subprocess-jax-cache"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
 @pytest.fixture(scope="session", autouse=True)
 def shared_model_tables(tmp_path_factory):
     """One folder per test session for the tables, shared by its xdist workers (fresh each session)."""
     from inversion import compiled
 
-    base = tmp_path_factory.getbasetemp()
-    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    store = _SharedArrays(root / "model-tables")
+    store = _SharedArrays(_session_root(tmp_path_factory) / "model-tables")
     compiled.set_array_store(store)
     yield store
     compiled.set_array_store(None)

@@ -51,9 +51,9 @@ def sequence(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def env(tmp_path_factory):
+def env(subprocess_jax_cache):
     e = dict(os.environ)
-    e.update(JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(tmp_path_factory.mktemp("jaxcache")),
+    e.update(JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(subprocess_jax_cache),
              JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
     e.pop("POLARGEO_DEBUG", None)
     return e

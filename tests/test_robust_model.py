@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from inversion.robust_model import BASIS_IMAGES, BOUNDS, NUISANCES, RobustModel, _unbounded, sky_table
+from inversion.robust_model import BASIS_IMAGES, BOUNDS, NUISANCES, RobustModel, _sky_values, _unbounded
 from physics.fisheye import FisheyeCamera
+from physics.snell import N_WATER
 
 CAM = FisheyeCamera.square(16)
 
@@ -16,7 +18,7 @@ CAM = FisheyeCamera.square(16)
 def test_the_basis_mix_is_the_model_at_any_nuisances(tilt):
     # Identity, not a fit: every term is affine in f, f·p_max, δ and linear in the tables' weights, so the
     # mix must reproduce stokes() to float rounding at nuisances far from the two points the basis used.
-    sky = jnp.asarray(sky_table())
+    sky = jnp.asarray(_sky_values(N_WATER, jax.config.jax_enable_x64))   # sky_table(), from the suite's store
     model = RobustModel(surface_tilt=tilt)
     rng = np.random.default_rng(3)
     for e, h in ((8.0, 40.0), (35.0, 200.0), (72.0, 310.0)):

@@ -8,13 +8,16 @@ pure-water fit's bias.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from inversion.frame_fit import fit_frames
-from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_sequence, sky_table
+from inversion.robust_model import _sky_values
+from inversion.sequence_fit import NUISANCES, RobustModel, _unbounded, fit_sequence
 from physics.fisheye import FisheyeCamera
+from physics.snell import N_WATER
 
 CAM = FisheyeCamera.square(32)
 TRUE = {"particle_fraction": 0.97, "particle_p_max": 0.35, "sky_ratio": 0.3, "sky_dolp_max": 0.7, "direct_sky": 1.2,
@@ -25,7 +28,7 @@ HEAD = np.array([100.0, 110.0, 125.0, 145.0, 180.0, 220.0, 245.0, 260.0])
 
 def synthetic_sequence():
     t = jnp.asarray(_unbounded([TRUE[k] for k in NUISANCES]))
-    sky = jnp.asarray(sky_table())
+    sky = jnp.asarray(_sky_values(N_WATER, jax.config.jax_enable_x64))   # sky_table(), from the suite's store
     m = RobustModel()
     S = np.stack([np.asarray(m.stokes(e, h, CAM, (t, sky))) for e, h in zip(ELEV, HEAD)])
     return np.concatenate([S, np.zeros(S.shape[:-1] + (1,))], -1)

@@ -13,9 +13,21 @@ from physics.phase_functions import henyey_greenstein
 from physics.single_scattering import _view_geometry, single_scattering_stokes, single_scattering_stokes_at
 from physics.single_scattering_steps import refracted_sun_direction
 from physics.skylight import _in_image_frame, table_stokes, tabulate
-from physics.sun_halo import halo_quadrature, halo_stokes, halo_table, hg_quantile, scattered_halo_local
+from physics.snell import N_WATER
+from physics.sun_halo import HALO_ORDERS, halo_quadrature, halo_stokes, hg_quantile, scattered_halo_local
 
 CAM = FisheyeCamera.square(32)
+
+
+def _halo_values():
+    """``halo_table().values``, read from the suite's shared store: the robust model's table
+    (inversion/robust_model.py ``sky_table``) is the skylight's components followed by the halo's,
+    and the store keeps it for every worker (``halo_table`` alone would take a minute in each)."""
+    import jax
+
+    from inversion.robust_model import _sky_values
+
+    return _sky_values(N_WATER, jax.config.jax_enable_x64)[..., -2 * HALO_ORDERS:, :]
 
 
 @pytest.mark.parametrize("g", [0.924, 0.5, 0.0, -0.3])
@@ -112,7 +124,7 @@ def test_the_halo_explains_multiple_scattering_in_a_sun_only_render():
     full = full.astype(np.float64)
     ss = np.asarray(single_scattering_stokes(e, 0.0, CAM, particle_fraction=f, particle_g=0.924,
                                              particle_p_max=0.5))[..., :3]
-    h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, CAM))
+    h = np.asarray(table_stokes(jnp.asarray(_halo_values()), e, 0.0, CAM))
     _, _, inside = (np.asarray(a) for a in pixel_polar(CAM))
     dolp = np.hypot(full[..., 1], full[..., 2]) / np.maximum(full[..., 0], 1e-12)
 
@@ -136,7 +148,7 @@ def test_validation_script_recovers_the_halo_of_a_model_frame():
     e, f, tau = 30.0, 0.999, 0.8
     ss = np.asarray(single_scattering_stokes(e, 0.0, CAM, particle_fraction=f, particle_g=0.924,
                                              particle_p_max=0.5))[..., :3]
-    h = np.asarray(table_stokes(jnp.asarray(halo_table().values), e, 0.0, CAM))
+    h = np.asarray(table_stokes(jnp.asarray(_halo_values()), e, 0.0, CAM))
     out = fit_case(ss + halo_stokes(h, tau, f), ss, e, f)
     assert out["tau"] == pytest.approx(tau, rel=0.05)
     assert out["sun+sky0+halo"] < 0.05 and out["free orders"] < 0.05
