@@ -121,6 +121,20 @@ def _shape_structs(args):
     return jax.tree.map(struct, args)
 
 
+def to_device(x, dtype=None):
+    """``jnp.asarray(x, dtype)`` of a host array without compiling a program.
+
+    JAX stages a NumPy array given to ``jnp.asarray`` with an eager ``stage``
+    operation (and a cast with another): one program per shape, which a fresh
+    process compiles or reads back from the compilation cache. ``device_put``
+    of the converted array compiles nothing (and, like ``jnp.asarray``, gives
+    float32 for float64 input unless float64 is enabled).
+    """
+    import numpy as np
+
+    return jax.device_put(np.asarray(x, dtype=dtype))
+
+
 def cached_call(name: str, static: Any, jitted: Callable, *args):
     """``jitted(*args)``, through the store's serialized program when a store is installed.
 

@@ -31,7 +31,7 @@ import numpy as np
 import optimistix as optx
 
 from inversion._robust import robust_factor
-from inversion.compiled import cached_call
+from inversion.compiled import cached_call, to_device
 from inversion.frame_pixels import _CHUNK
 from physics.fisheye import FisheyeCamera
 from physics.single_scattering import single_scattering_stokes
@@ -295,8 +295,8 @@ def run_kernel(sb, ub, cam_b, n, *, loss="cauchy", max_steps=60, model=SunModel(
     if warm and len(y0) < sb.shape[0]:
         y[len(y0):] = y[len(y0) - 1]
     static = (cam_b, loss, int(max_steps), model, warm, bool(refine))
-    parts = [cached_call("frame_kernel", static, run, jnp.asarray(sb[i: i + _CHUNK], dtype),
-                         jnp.asarray(ub[i: i + _CHUNK]), scale, margs, jnp.asarray(y[i: i + _CHUNK], dtype))
+    parts = [cached_call("frame_kernel", static, run, to_device(sb[i: i + _CHUNK], dtype),
+                         to_device(ub[i: i + _CHUNK]), scale, margs, to_device(y[i: i + _CHUNK], dtype))
              for i in range(0, sb.shape[0], _CHUNK)]
     return {k: np.concatenate([np.asarray(p[k]) for p in parts])[:n] for k in parts[0]}
 

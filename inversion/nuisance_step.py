@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from inversion.compiled import cached_call
+from inversion.compiled import cached_call, to_device
 from inversion.frame_kernel import (_elevation_of, _observed, _pixel_residuals, _unit_aop, central_difference_jvp,
                                     jitted_least_squares, with_tangent_map)
 from inversion.robust_model import NUISANCES, PRIOR_LOGIT_SIGMA
@@ -114,10 +114,10 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
     """θ given up to ``NUISANCE_FRAMES`` usable frames: frames held fixed (alternation) or fitted jointly."""
     idx = np.flatnonzero(keep)
     idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, min(NUISANCE_FRAMES, idx.size))).astype(int))]
-    u_obs, w, _, _, _ = _observed_frames(jnp.asarray(sb[idx]), jnp.asarray(ub[idx]))
-    scale = jnp.asarray(out["scale"][idx], u_obs.dtype)
-    y = jnp.asarray(out["y"][idx], u_obs.dtype)
-    t0 = jnp.asarray(t0, u_obs.dtype)
+    u_obs, w, _, _, _ = _observed_frames(to_device(sb[idx]), to_device(ub[idx]))
+    scale = to_device(out["scale"][idx], u_obs.dtype)
+    y = to_device(out["y"][idx], u_obs.dtype)
+    t0 = to_device(t0, u_obs.dtype)
     if joint:
         z = jnp.concatenate([jnp.asarray(t, u_obs.dtype), y.reshape(-1)])
         value, cost, ok = cached_call("joint_nuisances", (cam_b, model, loss, int(max_steps)),
@@ -128,7 +128,7 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
         basis = cached_call("nuisance_basis", (cam_b, model), _basis_kernel(cam_b, model), y, sky)
         value, cost, ok = cached_call("nuisances", (cam_b, model, loss, int(max_steps)),
                                       _alternate_solver(cam_b, model, loss, int(max_steps)),
-                                      jnp.asarray(t, u_obs.dtype), (basis, u_obs, w, scale, t0))
+                                      to_device(t, u_obs.dtype), (basis, u_obs, w, scale, t0))
     return np.asarray(value), float(cost), bool(ok)
 
 

@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from inversion._robust import check_loss
+from inversion.compiled import to_device
 from inversion.frame_fit import MIN_MEDIAN_DOLP, MIN_PIXEL_FRACTION, frame_fit_result
 from inversion.frame_kernel import DEFAULT_AOP_SCALE_DEG, SunModel, run_kernel
 from inversion.frame_pixels import DEFAULT_FIT_SIZE, prepare_frames
@@ -121,7 +122,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
     sb, ub, cam_b, n = prepare_frames(stokes, camera, masks, fit_size)
     circle = int(np.asarray(pixel_polar(cam_b)[2]).sum())
     model = RobustModel(float(n_water), _check_tilt(surface_tilt))
-    sky = jnp.asarray(_sky_values(float(n_water), jax.config.jax_enable_x64), dtype=jnp.result_type(float))
+    sky = to_device(_sky_values(float(n_water), jax.config.jax_enable_x64), jnp.result_type(float))
     t0 = _unbounded([PRIOR_CENTRE[k] for k in NUISANCES])
     t = _unbounded([nuisances[k] for k in NUISANCES]) if nuisances else t0.copy()
     kw = dict(loss=loss, max_steps=max_steps, aop_scale_deg=aop_scale_deg)
@@ -133,9 +134,9 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
     n_rounds = int(rounds) if nuisances is None else 0
     for k in range(n_rounds + 1):
         last = k == n_rounds
-        out = run_kernel(sb, ub, cam_b, n, model=model, margs=(jnp.asarray(t), combined_sky(t, sky)),
+        out = run_kernel(sb, ub, cam_b, n, model=model, margs=(to_device(t), combined_sky(t, sky)),
                          y0=out["y"], refine=last, **(kw if last else inner))
-        history.append(dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t)))))) | {"round": k})
+        history.append(dict(zip(NUISANCES, map(float, np.asarray(_bounded(t))))) | {"round": k})
         if last:
             break
         keep = (out["n_pixels"] >= MIN_PIXEL_FRACTION * circle) & (out["median_dolp"] >= MIN_MEDIAN_DOLP)
@@ -144,7 +145,7 @@ def fit_sequence(stokes, camera: FisheyeCamera, masks=None, *, n_water: Real = N
             continue
         t, cost, ok = _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint)
         history[-1].update(nuisance_cost=cost, nuisance_converged=ok)
-    fitted = dict(zip(NUISANCES, map(float, np.asarray(_bounded(jnp.asarray(t))))))
+    fitted = dict(zip(NUISANCES, map(float, np.asarray(_bounded(t)))))
     return SequenceFit(frame_fit_result(out, cam_b), fitted, history, model.surface_tilt)
 
 

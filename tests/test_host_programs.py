@@ -78,3 +78,15 @@ def test_a_host_call_compiles_one_program(call):
     with counted_compilations() as again:     # and the same call again compiles nothing
         jax.block_until_ready(run())
     assert again == []
+
+
+def test_to_device_stages_a_host_array_without_a_program():
+    from inversion.compiled import to_device
+
+    host = np.arange(23.0)
+    with counted_compilations() as names:
+        a = to_device(host, np.float32)
+        b = to_device(host > 4)
+    assert names == []
+    assert a.dtype == np.float32 and b.dtype == bool
+    np.testing.assert_array_equal(np.asarray(a), host.astype(np.float32))
