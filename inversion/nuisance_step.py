@@ -119,7 +119,7 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
     y = to_device(out["y"][idx], u_obs.dtype)
     t0 = to_device(t0, u_obs.dtype)
     if joint:
-        z = jnp.concatenate([jnp.asarray(t, u_obs.dtype), y.reshape(-1)])
+        z = jnp.concatenate([to_device(t, u_obs.dtype), y.reshape(-1)])
         value, cost, ok = cached_call("joint_nuisances", (cam_b, model, loss, int(max_steps)),
                                       _joint_solver(cam_b, model, loss, int(max_steps)), z,
                                       (u_obs, w, scale, sky, t0))

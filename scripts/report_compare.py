@@ -15,7 +15,6 @@ Usage: ``python scripts/report_compare.py [--estimator=robust] [--out=FILE] LABE
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -26,18 +25,24 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_report(source: str) -> dict:
-    """A report from a file, or from git (``git:COMMIT:PATH``, read with ``git show``)."""
-    if source.startswith("git:"):
+    """A report checked by :func:`polargeo.results.read_report`, from a file or from git (``git:COMMIT:PATH``)."""
+    import tempfile
+
+    from formats import InputError
+    from polargeo.results import read_report
+
+    try:
+        if not source.startswith("git:"):
+            return read_report(source)
         _, commit, path = source.split(":", 2)
         p = subprocess.run(["git", "-C", str(ROOT), "show", f"{commit}:{path}"], capture_output=True, text=True)
         if p.returncode != 0:
             raise SystemExit(f"error: {source}: {p.stderr.strip() or 'not in git'}")
-        return json.loads(p.stdout)
-    try:
-        return json.loads(Path(source).read_text())
-    except (OSError, ValueError) as exc:
-        raise SystemExit(f"error: {source}: not a readable report.json ({exc.__class__.__name__}); "
-                         "give the report of a polargeo evaluate run") from None
+        with tempfile.TemporaryDirectory() as tmp:
+            (Path(tmp) / "report.json").write_text(p.stdout)
+            return read_report(Path(tmp) / "report.json")
+    except InputError as exc:
+        raise SystemExit(f"error: {source}: {exc}") from None
 
 
 def _commit(report: dict) -> str | None:
@@ -86,10 +91,10 @@ def main(argv: list[str]) -> int:
         print(f"{g:18s} RMSE " + " -> ".join(f"{v:.2f}°" for v in e["median_elevation_rmse_deg"].values())
               + "   error " + " -> ".join(f"{v:.1f} km" for v in e["median_error_km"].values()))
     if out_path is not None:
-        from formats.atomic import write_text
+        from formats import write_json
 
         out_path.parent.mkdir(parents=True, exist_ok=True)
-        write_text(out_path, json.dumps(result, indent=1) + "\n")
+        write_json(out_path, result)
         print(f"wrote {out_path}")
     return 0
 

@@ -36,9 +36,18 @@ def test_medians_over_the_sequences_every_report_holds():
     assert out["reports"]["new"]["commit"] == "bbbb"
 
 
+def _written_report(rmse):
+    """A report as ``polargeo evaluate`` writes it (schema, aggregates), which the command line checks."""
+    from polargeo.results import make_report, make_row
+
+    row = make_row(protocol="worlds", site="p1", sequence_id="p1/default", estimator="robust", lat_true=10.0,
+                   lon_true=20.0, lat_est=10.1, lon_est=20.0, elevation_rmse_deg=rmse, variant="default")
+    return make_report("worlds", [row], command="polargeo evaluate --protocol worlds", seeds={}, settings={},
+                       estimators={})
+
+
 def test_the_command_line_writes_json_and_refuses_bad_input(tmp_path):
-    a = _report("aaaa", [_row("p1/default", "default", 0.5, 20.0)])
-    b = _report("bbbb", [_row("p1/default", "default", 0.6, 21.0)])
+    a, b = _written_report(0.5), _written_report(0.6)
     (tmp_path / "a.json").write_text(json.dumps(a))
     (tmp_path / "b.json").write_text(json.dumps(b))
     script = str(ROOT / "scripts" / "report_compare.py")
