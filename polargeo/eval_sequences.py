@@ -19,7 +19,13 @@ sensor) for the day, rendered frame by frame with
 * **worlds** — world variants left out of all development (sky DoLP 0.5,
   overcast, waters outside the three water types, a 3 m deep camera, single
   scattering) and the default world, at places and days outside the six
-  sites.
+  sites;
+* **development** — what a model change is chosen on, in the conditions of
+  the cross-site protocol but at none of its places or worlds: each site's
+  prior (water, sky, tilt, waves, sensor) moved to the site's mirror place
+  (−lat, lon + 180°) and its capture days moved half a year (the same
+  season in the other hemisphere), worlds drawn with their own seed
+  (:data:`DEVELOPMENT_SEED`).
 
 The truth (place, world, per-frame sun) is written to the frame headers and
 ``sequence.json``'s ``truth`` block, which no estimator reads. Every setting
@@ -49,11 +55,15 @@ from formats import InputError
 from render.settings import FrameConfig
 from scenes.worlds import World, clip_rng, load_prior
 
-__all__ = ["EVAL_SEED", "RESERVED_PLACES", "WORLD_VARIANTS", "RenderConfig", "TestSpec", "cross_site_specs",
+__all__ = ["DEVELOPMENT_SEED", "EVAL_SEED", "RESERVED_PLACES", "development_specs", "mirror_place", "WORLD_VARIANTS", "RenderConfig", "TestSpec", "cross_site_specs",
            "describe", "render_kwargs", "render_test_sequence", "rendered_world", "spec_times", "unrendered_fields", "same_site_specs", "worlds_specs"]
 
 #: Seed of the evaluation's worlds, headings, arcs and sampler (libraries are built with their own seeds).
 EVAL_SEED = 14_000_014
+#: Seed of the development protocol's worlds and sampler: none of its draws is a test day's.
+DEVELOPMENT_SEED = 27_000_027
+#: Days the development protocol moves a site's capture days (half a year: the same season across the equator).
+DEVELOPMENT_SHIFT_DAYS = 182
 #: Places of the worlds protocol, outside the six sites and the development days: (name, lat, lon, day).
 RESERVED_PLACES = (("p10n100e", 10.0, 100.0, "2025-03-20"), ("p45s170e", -45.0, 170.0, "2025-12-05"),
                    ("p60n10e", 60.0, 10.0, "2025-06-10"), ("p20s45w", -20.0, -45.0, "2025-09-01"))
@@ -154,8 +164,8 @@ def _spread(days: list, n: int) -> list[str]:
     return [str(days[i]) for i in idx]
 
 
-def _site_spec(protocol: str, site, k: int, date: str, seed: int, partial: bool) -> TestSpec:
-    rng = clip_rng(seed, site.name, 900_000 + k)     # a clip id no library build uses
+def _site_spec(protocol: str, site, k: int, date: str, seed: int, partial: bool, clip_base: int = 900_000) -> TestSpec:
+    rng = clip_rng(seed, site.name, clip_base + k)     # a clip id no library build uses
     heading = float(rng.uniform(0.0, 360.0))
     world = load_prior(site.name).sample(rng)
     arc = (0.0, 1.0)
@@ -214,6 +224,36 @@ def worlds_specs(variants: Sequence[str] | None = None, seed: int = EVAL_SEED,
             out.append(TestSpec(protocol="worlds", site=name, variant=v, sequence_id=f"{name}/{v}", date=date,
                                 lat=float(lat), lon=float(lon), heading_deg=float(rng.uniform(0.0, 360.0)),
                                 world=world, max_depth=None if depth is None else int(depth)))
+    return out
+
+
+def mirror_place(lat: float, lon: float) -> tuple[float, float]:
+    """The place a site's development days are moved to: (−lat, lon + 180°) [°], lon wrapped to [−180, 180).
+
+    The place sets the sun's path only (the renderer has no land): some
+    mirror places lie on land, which changes nothing.
+    """
+    return round(-float(lat), 9), round((float(lon) + 360.0) % 360.0 - 180.0, 9)
+
+
+def development_specs(sites: Sequence[str], days: int, seed: int = DEVELOPMENT_SEED,
+                      partial_every: int = 3) -> list[TestSpec]:
+    """Each site's cross-site days and prior, at its mirror place, half a year later, with worlds of ``seed``.
+
+    What a model change is chosen on: the worlds, tilts, waves and partial
+    arcs of the cross-site protocol (:func:`cross_site_specs`), at places
+    and dates no protocol reports, and worlds drawn from clip ids and a seed
+    no test day or library uses.
+    """
+    out = []
+    for s in _sites_for(sites, days):
+        lat, lon = mirror_place(s.lat, s.lon)
+        for k, date in enumerate(_spread(_capture_days(s, int(s.day[:4])), int(days))):
+            moved = str(np.datetime64(date) + np.timedelta64(DEVELOPMENT_SHIFT_DAYS, "D"))
+            spec = _site_spec("development", s, k, moved, seed,
+                              partial_every > 0 and k % partial_every == partial_every - 1, clip_base=950_000)
+            out.append(dataclasses.replace(spec, site=f"dev_{s.name}", sequence_id=f"dev_{s.name}/{moved}",
+                                           lat=lat, lon=lon))
     return out
 
 

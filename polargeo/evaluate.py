@@ -1,6 +1,6 @@
 """The evaluation protocols end to end: test sequences → every estimator → ``results/<protocol>/report.json``.
 
-``polargeo evaluate --protocol cross-site|same-site|worlds`` renders the
+``polargeo evaluate --protocol cross-site|same-site|worlds|development`` renders the
 protocol's test sequences in the Mitsuba world
 (:mod:`polargeo.eval_sequences`, cached and resumable), runs every present
 estimator on each (:mod:`polargeo.estimators`), and writes one row per
@@ -39,7 +39,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from formats import InputError, MissingFileError, read_json, write_json
-from polargeo.eval_sequences import (EVAL_SEED, RenderConfig, TestSpec, cross_site_specs, describe,
+from polargeo.eval_sequences import (DEVELOPMENT_SEED, EVAL_SEED, RenderConfig, TestSpec, cross_site_specs,
+                                     describe, development_specs,
                                      render_test_sequence, same_site_specs, unrendered_fields, worlds_specs)
 from polargeo.estimators import ESTIMATORS, Estimate, available, run_estimator
 from polargeo.evaluate_training import (SAME_SITE_TRAINING, SMALL_MODEL, SMALL_TRAINING, checkpoint_excluded_sites,
@@ -54,9 +55,14 @@ DEFAULT_CACHE = Path("eval_cache")
 Progress = Callable[[str, int, int], None]
 
 
+def world_seed(protocol: str) -> int:
+    """The seed of a protocol's worlds, headings and arcs: the development protocol's is its own."""
+    return DEVELOPMENT_SEED if protocol == "development" else EVAL_SEED
+
+
 def plan_sequences(protocol: str, sites: Sequence[str] | None, days: int, variants: Sequence[str] | None = None,
-                   seed: int = EVAL_SEED) -> list[TestSpec]:
-    """The protocol's test sequences (validated; an empty plan is an error)."""
+                   seed: int | None = None) -> list[TestSpec]:
+    """The protocol's test sequences (validated; an empty plan is an error); ``seed`` defaults to the protocol's."""
     from scenes import list_sites
 
     if protocol not in PROTOCOLS:
@@ -65,10 +71,11 @@ def plan_sequences(protocol: str, sites: Sequence[str] | None, days: int, varian
         if sites:
             raise InputError("--sites", "the worlds protocol runs at its reserved places, not at sites",
                              "drop --sites (choose worlds with --variants)")
-        specs = worlds_specs(variants, seed)
+        specs = worlds_specs(variants, world_seed(protocol) if seed is None else seed)
     else:
         names = list(sites) if sites else list_sites()
-        specs = (cross_site_specs if protocol == "cross-site" else same_site_specs)(names, days, seed)
+        plan = {"cross-site": cross_site_specs, "same-site": same_site_specs, "development": development_specs}
+        specs = plan[protocol](names, days, world_seed(protocol) if seed is None else seed)
     if not specs:
         raise InputError("--protocol", f"{protocol}: no test sequences for these options", "name sites or variants")
     return specs
@@ -260,9 +267,10 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
 
     Parameters
     ----------
-    protocol : {'cross-site', 'same-site', 'worlds'}
+    protocol : {'cross-site', 'same-site', 'worlds', 'development'}
     sites : sequence of str, optional
-        Test sites (default all six; not for ``worlds``).
+        Test sites (default all six; not for ``worlds``); ``development``
+        moves each site's prior to its mirror place (:func:`polargeo.eval_sequences.development_specs`).
     out : path, optional
         Report folder (default ``results/<protocol>``).
     days : int
@@ -363,7 +371,8 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
                    {"checkpoint_use": "the first checkpoint only (several serve only cross-site)"}),
                 "cache": str(cache)}
     report = make_report(protocol, rows, command=command or f"polargeo evaluate --protocol {protocol}",
-                         seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed},
+                         seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed,
+                                **({"world_seed": DEVELOPMENT_SEED} if protocol == "development" else {})},
                          settings=settings, estimators=_estimator_info(names, bool(same_a)), not_run=not_run,
                          wall_s=time.perf_counter() - t_start)
     folder = Path(out) if out else Path("results") / protocol

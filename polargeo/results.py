@@ -46,7 +46,7 @@ __all__ = ["SCHEMA", "PROTOCOLS", "THRESHOLDS_KM", "aggregate", "error_component
 #: Identifies the layout of ``report.json`` (bump on an incompatible change).
 SCHEMA = "polargeo.results/1"
 #: The evaluation protocols (docs/evaluation.md).
-PROTOCOLS = ("cross-site", "same-site", "worlds")
+PROTOCOLS = ("cross-site", "same-site", "worlds", "development")
 #: Distances of the "fraction within" columns [km].
 THRESHOLDS_KM = (100.0, 500.0, 1000.0)
 

@@ -20,7 +20,7 @@ def _names(values: Optional[List[str]]) -> list[str]:
 
 
 def evaluate(
-    protocol: str = typer.Option(..., "--protocol", help="cross-site, same-site or worlds."),
+    protocol: str = typer.Option(..., "--protocol", help="cross-site, same-site, worlds, or development (the sites' priors at mirror places: what a model change is chosen on)."),
     sites: Optional[List[str]] = typer.Option(None, "--sites", help="Test sites (comma-separated or repeated; "
                                                                    "default: all six)."),
     out: Optional[str] = typer.Option(None, "--out", "-o", help="Report folder (default results/PROTOCOL)."),
