@@ -23,8 +23,12 @@ from inversion.frame_kernel import (_elevation_of, _observed, _pixel_residuals, 
                                     jitted_least_squares, with_tangent_map)
 from inversion.robust_model import NUISANCES, PRIOR_LOGIT_SIGMA
 
-#: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost).
-NUISANCE_FRAMES = 32
+#: The nuisance step uses at most this many frames, spread evenly over the usable ones (cost). 16
+#: instead of 32 and :data:`NUISANCE_STEPS` 15 instead of 40 were chosen together on the development
+#: protocol (docs/evaluation.md): the same positions and elevations, the robust fit ~40 % faster.
+NUISANCE_FRAMES = 16
+#: LM steps of one nuisance step: an inner step of the alternation need not converge (it never did in 40).
+NUISANCE_STEPS = 15
 
 
 def _joint_residuals(camera, model, loss):
@@ -110,7 +114,7 @@ def _alternate_solver(camera, model, loss, max_steps):
 _observed_frames = jax.jit(jax.vmap(_observed))
 
 
-def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=False, max_steps=40):
+def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=False, max_steps=NUISANCE_STEPS):
     """θ given up to ``NUISANCE_FRAMES`` usable frames: frames held fixed (alternation) or fitted jointly."""
     idx = np.flatnonzero(keep)
     idx = idx[np.unique(np.round(np.linspace(0, idx.size - 1, min(NUISANCE_FRAMES, idx.size))).astype(int))]
@@ -132,4 +136,4 @@ def _fit_nuisances(sb, ub, cam_b, model, loss, out, keep, t, sky, t0, joint=Fals
     return np.asarray(value), float(cost), bool(ok)
 
 
-__all__ = ["NUISANCE_FRAMES"]
+__all__ = ["NUISANCE_FRAMES", "NUISANCE_STEPS"]
