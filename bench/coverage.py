@@ -75,9 +75,9 @@ CALIBRATION_WORLDS = ("dev_clear", "dev_coastal", "dev_ms_clear", "dev_ms_turbid
 RENDER = dict(n_frames=16, size=32, spp=16, max_depth=2)
 N_DEV = 32          # sequences per development world (4 x 32 = 128: the 39 % radius of 32 days is ±9 points)
 N_TEST = 25         # sequences per reported world (5 x 25 = 125)
-#: World w_i of draw d: days from default_rng(1000·d + w_i), named ``WORLD_dD_K`` for d > 1. Held-out draws 1–8: spent.
+#: World w_i of draw d: days from default_rng(1000·d + w_i), named ``WORLD_dD_K`` for d > 1. Held-out draws 1–9: spent.
 DEV_DRAW = 1
-HELD_OUT_DRAW = 9
+HELD_OUT_DRAW = 10
 #: Packages whose sources a fit runs (hashed into the fit cache's key); the calibration is applied after.
 FIT_CODE = ("formats", "inversion", "physics", "polargeo")
 FIT_CODE_EXCLUDE = ("inversion/ellipse_calibration.py", "inversion/ellipse_choice.py")
