@@ -55,8 +55,10 @@ from formats import InputError
 from render.settings import FrameConfig
 from scenes.worlds import World, clip_rng, load_prior
 
-__all__ = ["DEVELOPMENT_SEED", "EVAL_SEED", "RESERVED_PLACES", "development_specs", "mirror_place", "WORLD_VARIANTS", "RenderConfig", "TestSpec", "cross_site_specs",
-           "describe", "render_kwargs", "render_test_sequence", "rendered_world", "spec_times", "unrendered_fields", "same_site_specs", "worlds_specs"]
+__all__ = ["DEVELOPMENT_SEED", "DEVELOPMENT_SHIFT_DAYS", "EVAL_SEED", "RESERVED_PLACES", "WORLD_VARIANTS", "RenderConfig",
+           "TestSpec", "cross_site_specs", "describe", "development_specs", "mirror_place", "render_kwargs",
+           "render_test_sequence", "rendered_world", "same_site_specs", "spec_times", "unrendered_fields",
+           "worlds_specs"]
 
 #: Seed of the evaluation's worlds, headings, arcs and sampler (libraries are built with their own seeds).
 EVAL_SEED = 14_000_014

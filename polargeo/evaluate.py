@@ -67,15 +67,16 @@ def plan_sequences(protocol: str, sites: Sequence[str] | None, days: int, varian
 
     if protocol not in PROTOCOLS:
         raise InputError("--protocol", f"unknown protocol {protocol!r}", f"one of {', '.join(PROTOCOLS)}")
+    seed = world_seed(protocol) if seed is None else seed
     if protocol == "worlds":
         if sites:
             raise InputError("--sites", "the worlds protocol runs at its reserved places, not at sites",
                              "drop --sites (choose worlds with --variants)")
-        specs = worlds_specs(variants, world_seed(protocol) if seed is None else seed)
+        specs = worlds_specs(variants, seed)
     else:
         names = list(sites) if sites else list_sites()
         plan = {"cross-site": cross_site_specs, "same-site": same_site_specs, "development": development_specs}
-        specs = plan[protocol](names, days, world_seed(protocol) if seed is None else seed)
+        specs = plan[protocol](names, days, seed)
     if not specs:
         raise InputError("--protocol", f"{protocol}: no test sequences for these options", "name sites or variants")
     return specs
@@ -372,7 +373,7 @@ def evaluate(protocol: str, *, sites: Sequence[str] | None = None, out: str | Pa
                 "cache": str(cache)}
     report = make_report(protocol, rows, command=command or f"polargeo evaluate --protocol {protocol}",
                          seeds={"eval_seed": EVAL_SEED, "render_seed": config.seed,
-                                **({"world_seed": DEVELOPMENT_SEED} if protocol == "development" else {})},
+                                **({"world_seed": world_seed(protocol)} if protocol == "development" else {})},
                          settings=settings, estimators=_estimator_info(names, bool(same_a)), not_run=not_run,
                          wall_s=time.perf_counter() - t_start)
     folder = Path(out) if out else Path("results") / protocol
